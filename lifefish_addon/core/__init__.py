@@ -1,0 +1,1 @@
+"""The LifeFish simulator core: plain Python + numpy, no bpy."""

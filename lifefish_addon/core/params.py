@@ -1,0 +1,366 @@
+"""The parameter tree of one virtual fish, validated on construction.
+
+Every parameter the paper names is a field here. Each field carries its range, unit,
+label and description as metadata, so the presets, the command line and the Blender
+panel all read one table. Angles are in degrees (the paper writes theta = 90 + R(a)).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import MISSING, asdict, dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+MODULES = ("accelerate", "glide", "cruise", "brake")
+MODES = ("free", "target")
+MAX_PRESET_BYTES = 256 * 1024
+
+
+class ParamError(ValueError):
+    """A parameter or preset that cannot be used; the message names the field."""
+
+
+def p(default: float, lo: float, hi: float, unit: str, label: str, doc: str, *,
+      integer: bool = False, flag: bool = False) -> Any:
+    """A scalar parameter field with its range and documentation."""
+    meta = {"lo": lo, "hi": hi, "unit": unit, "label": label, "doc": doc,
+            "integer": integer, "flag": flag}
+    return field(default=default, metadata=meta)
+
+
+def matrix(default: tuple, label: str, doc: str) -> Any:
+    """A 4x4 row-stochastic transition matrix field (rows/cols: MODULES order)."""
+    meta = {"matrix": True, "label": label, "doc": doc, "unit": ""}
+    return field(default=default, metadata=meta)
+
+
+_FREE = ((0.30, 0.30, 0.30, 0.10),
+         (0.35, 0.35, 0.20, 0.10),
+         (0.30, 0.30, 0.30, 0.10),
+         (0.40, 0.30, 0.20, 0.10))
+_TARGET = ((0.60, 0.10, 0.25, 0.05),
+           (0.60, 0.10, 0.25, 0.05),
+           (0.55, 0.10, 0.30, 0.05),
+           (0.70, 0.10, 0.15, 0.05))
+
+
+class _Group:
+    """Validates every field on construction; the group key is the class name."""
+
+    def __post_init__(self) -> None:
+        _validate_group(type(self).__name__.lower(), self)
+
+
+@dataclass(frozen=True)
+class Selection(_Group):
+    """Stage 1: the Markov chain over the four motion modules (paper 3.2)."""
+
+    decision_interval: float = p(0.25, 0.005, 10.0, "s", "Decision Interval",
+                                 "Time between two module selections of the Markov chain")
+    free_matrix: tuple = matrix(_FREE, "Free Swimming",
+                                "Transition probabilities p(next | current) in free swimming")
+    target_matrix: tuple = matrix(_TARGET, "Target-Oriented",
+                                  "Transition probabilities while a wall or food is "
+                                  "remembered (target-oriented swimming)")
+
+
+@dataclass(frozen=True)
+class Accelerate(_Group):
+    """Accelerate module: a random force in local spherical coordinates (3.3.1)."""
+
+    force: float = p(0.004, 0.0, 10.0, "N", "Force",
+                     "Magnitude |F| of the force drawn at each acceleration (eqs. 5-7)")
+    a_theta: float = p(10.0, 0.0, 89.0, "deg", "Pitch Variety a_theta",
+                       "theta = 90 + R(a_theta): spread of the force's vertical angle; "
+                       "larger pitches the fish up and down more (eq. 3)")
+    a_phi: float = p(25.0, 0.0, 89.0, "deg", "Turn Variety a_phi",
+                     "phi = 90 + R(a_phi): spread of the force's lateral angle; larger "
+                     "gives more varied turning (eq. 4, acts on yaw by eq. 9)")
+    mass: float = p(0.005, 1e-5, 100.0, "kg", "Mass",
+                    "Mass m of the fish: a = F_forward / m (eq. 8)")
+    body_radius: float = p(0.05, 1e-4, 10.0, "m", "Body Radius",
+                           "Radius r in the moment of inertia I = m r^2 (eq. 9); larger "
+                           "turns more slowly")
+
+
+@dataclass(frozen=True)
+class Glide(_Group):
+    """Glide module: natural deceleration by drag, D = C_D rho u^2 S / 2 (3.3.2)."""
+
+    c_d: float = p(0.5, 0.0, 10.0, "", "Drag Coefficient C_D",
+                   "Drag coefficient C_D of eq. 12")
+    rho: float = p(1000.0, 1.0, 2000.0, "kg/m^3", "Water Density rho",
+                   "Density of the water in eq. 12")
+    area_v: float = p(0.4, 0.0, 100.0, "m^2", "Area S (translation)",
+                      "Representative area S for translational drag D_v. Eq. 13 applies "
+                      "D as a per-second decay rate of the speed, so S sets how fast a "
+                      "glide slows down")
+    area_w: float = p(0.0006, 0.0, 100.0, "m^2", "Area S (rotation)",
+                      "Representative area S for rotational drag D_w (eq. 14), from the "
+                      "angular speed")
+
+
+@dataclass(frozen=True)
+class Brake(_Group):
+    """Brake module: intentional deceleration, B times the drag (3.3.4)."""
+
+    b_v: float = p(8.0, 0.0, 1000.0, "x", "Brake B_v",
+                   "Multiplier of the translational drag while braking (eq. 15)")
+    b_w: float = p(4.0, 0.0, 1000.0, "x", "Brake B_w",
+                   "Multiplier of the rotational drag while braking (eq. 16)")
+
+
+@dataclass(frozen=True)
+class Senses(_Group):
+    """Vision and the virtual sensory memory (section 4, layers 1-2)."""
+
+    fov: float = p(300.0, 1.0, 360.0, "deg", "Field of View",
+                   "Full angle of the field of view around the forward axis")
+    view_range: float = p(0.12, 0.0, 100.0, "m", "View Range",
+                          "How far the fish sees walls and food")
+    memory_time: float = p(1.0, 0.0, 60.0, "s", "Memory Time",
+                           "How long a wall or food stays the target after it was last "
+                           "seen (target-oriented swimming while remembered)")
+    max_steer: float = p(75.0, 0.0, 89.0, "deg", "Max Steer Angle",
+                         "Largest angle between the force and the forward axis when the "
+                         "force is aimed at a target")
+    steer_lead: float = p(0.25, 0.0, 5.0, "s", "Steer Lead",
+                          "Aim correction for the current turn rate (time the fish looks "
+                          "ahead); damps overshoot when aiming at a target")
+    eat_distance: float = p(0.01, 0.0, 1.0, "m", "Eat Distance",
+                            "Food closer than this to the fish's head is eaten")
+
+
+@dataclass(frozen=True)
+class Posture(_Group):
+    """Balance sense and posture control bias on theta (section 4, layer 3)."""
+
+    posture_bias: float = p(1.0, 0.0, 10.0, "deg/deg", "Posture Bias",
+                            "theta is biased by this times the current pitch, so the "
+                            "force levels the body (0 = no balance control)")
+    max_pitch: float = p(60.0, 1.0, 85.0, "deg", "Max Pitch",
+                         "Physical limit of the pitch angle")
+
+
+@dataclass(frozen=True)
+class Actuator(_Group):
+    """Physical constraints of the virtual actuator (section 4, layers 1 and 4)."""
+
+    max_speed: float = p(0.30, 0.0, 100.0, "m/s", "Max Speed", "Maximum swimming speed")
+    max_angular_speed: float = p(5.0, 0.0, 100.0, "rad/s", "Max Angular Speed",
+                                 "Maximum angular speed (pitch and yaw together)")
+
+
+@dataclass(frozen=True)
+class Fin(_Group):
+    """Output layer: the caudal fin beat, eqs. 2, 17 and 18."""
+
+    body_length: float = p(0.065, 0.001, 10.0, "m", "Body Length",
+                           "Body length L of eq. 2")
+    stride: float = p(0.6, 0.01, 10.0, "BL", "Stride k",
+                      "Distance per tail beat in body lengths (k of U = k F L); the tail "
+                      "beats at F = U / (k L)")
+    fin_max_angle: float = p(25.0, 0.0, 90.0, "deg", "Max Fin Angle",
+                             "theta_Fmax of eq. 18")
+
+
+@dataclass(frozen=True)
+class Individual(_Group):
+    """Individual differences between fish sharing a preset."""
+
+    variety: float = p(0.0, 0.0, 0.5, "", "Variety",
+                       "Each fish scales force, mass, speeds, turn variety and size by "
+                       "its own factor in [1 - v, 1 + v]")
+
+
+GROUPS: dict[str, type] = {
+    "selection": Selection, "accelerate": Accelerate, "glide": Glide, "brake": Brake,
+    "senses": Senses, "posture": Posture, "actuator": Actuator, "fin": Fin,
+    "individual": Individual,
+}
+
+
+def _check_scalar(where: str, f, value: Any) -> float:
+    meta = f.metadata
+    if isinstance(value, bool) and not meta["flag"]:
+        raise ParamError(f"{where} = {value!r}: expected a number, got a boolean")
+    if not isinstance(value, (int, float)):
+        raise ParamError(f"{where} = {value!r}: expected a number")
+    value = float(value)
+    lo, hi, unit = meta["lo"], meta["hi"], meta["unit"]
+    if not math.isfinite(value) or not lo <= value <= hi:
+        raise ParamError(f"{where} = {value!r}: must be a finite number in "
+                         f"[{lo:g}, {hi:g}] {unit}".rstrip())
+    if meta["integer"] and value != int(value):
+        raise ParamError(f"{where} = {value!r}: must be a whole number")
+    return value
+
+
+def _check_matrix(where: str, value: Any) -> tuple:
+    if (not isinstance(value, (list, tuple)) or len(value) != 4
+            or any(not isinstance(r, (list, tuple)) or len(r) != 4 for r in value)):
+        raise ParamError(f"{where}: must be a 4x4 list of rows (order {', '.join(MODULES)})")
+    rows = []
+    for i, row in enumerate(value):
+        for j, x in enumerate(row):
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+                raise ParamError(f"{where}[{i}][{j}] = {x!r}: must be a finite number")
+            if x < 0:
+                raise ParamError(f"{where}[{i}][{j}] = {x!r}: probabilities cannot be "
+                                 "negative")
+        total = math.fsum(row)
+        if abs(total - 1.0) > 1e-6:
+            raise ParamError(f"{where} row {i} ({MODULES[i]}) sums to {total:.6g}, not 1: "
+                             "make each row's probabilities add up to 1")
+        rows.append(tuple(float(x) for x in row))
+    return tuple(rows)
+
+
+def _validate_group(name: str, obj: Any) -> None:
+    for f in fields(obj):
+        where = f"{name}.{f.name}"
+        value = getattr(obj, f.name)
+        if f.metadata.get("matrix"):
+            object.__setattr__(obj, f.name, _check_matrix(where, value))
+        else:
+            object.__setattr__(obj, f.name, _check_scalar(where, f, value))
+
+
+@dataclass(frozen=True)
+class FishParams:
+    """All parameters of one virtual fish (one preset)."""
+
+    name: str = "Custom"
+    description: str = ""
+    selection: Selection = field(default_factory=Selection)
+    accelerate: Accelerate = field(default_factory=Accelerate)
+    glide: Glide = field(default_factory=Glide)
+    brake: Brake = field(default_factory=Brake)
+    senses: Senses = field(default_factory=Senses)
+    posture: Posture = field(default_factory=Posture)
+    actuator: Actuator = field(default_factory=Actuator)
+    fin: Fin = field(default_factory=Fin)
+    individual: Individual = field(default_factory=Individual)
+
+    def __post_init__(self) -> None:
+        for attr in ("name", "description"):
+            if not isinstance(getattr(self, attr), str):
+                raise ParamError(f"{attr} = {getattr(self, attr)!r}: must be text")
+        for gname, cls in GROUPS.items():
+            if not isinstance(getattr(self, gname), cls):
+                raise ParamError(f"{gname}: must be a {cls.__name__} group")
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (matrices as nested lists), as written to JSON."""
+        d = asdict(self)
+        for g in d.values():
+            if isinstance(g, dict):
+                for k, v in g.items():
+                    if isinstance(v, tuple):
+                        g[k] = [list(r) for r in v]
+        return d
+
+    @classmethod
+    def from_dict(cls, data: Any) -> FishParams:
+        """Build from a nested dict; unknown keys are errors, missing keys defaults."""
+        if not isinstance(data, dict):
+            raise ParamError("preset: the top level must be a JSON object")
+        unknown = set(data) - {"name", "description", *GROUPS}
+        if unknown:
+            raise ParamError(f"preset: unknown key(s) {sorted(unknown)}; allowed: "
+                             f"name, description, {', '.join(GROUPS)}")
+        kwargs: dict[str, Any] = {k: data[k] for k in ("name", "description") if k in data}
+        for gname, gcls in GROUPS.items():
+            g = data.get(gname, {})
+            if not isinstance(g, dict):
+                raise ParamError(f"{gname}: must be a JSON object of parameters")
+            names = {f.name for f in fields(gcls)}
+            bad = set(g) - names
+            if bad:
+                raise ParamError(f"{gname}: unknown key(s) {sorted(bad)}; allowed: "
+                                 f"{', '.join(sorted(names))}")
+            kwargs[gname] = gcls(**g)
+        return cls(**kwargs)
+
+    def replace(self, group: str, **changes: Any) -> FishParams:
+        """A copy with some fields of one group changed (validated)."""
+        d = self.to_dict()
+        d[group].update(changes)
+        return FishParams.from_dict(d)
+
+
+def param_table() -> list[tuple[str, str, Any, dict]]:
+    """(group, name, default, metadata) for every parameter, in panel order."""
+    rows = []
+    for gname, gcls in GROUPS.items():
+        for f in fields(gcls):
+            default = f.default if f.default is not MISSING else f.default_factory()
+            rows.append((gname, f.name, default, dict(f.metadata)))
+    return rows
+
+
+# --- presets -------------------------------------------------------------------------
+
+def preset_dirs() -> list[Path]:
+    """Shipped preset folders: inside the installed extension, or the repo root."""
+    here = Path(__file__).resolve().parent.parent
+    return [d for d in (here / "presets", here.parent / "presets") if d.is_dir()]
+
+
+def list_presets() -> dict[str, Path]:
+    """Shipped preset names (file stems) mapped to their files."""
+    out: dict[str, Path] = {}
+    for d in reversed(preset_dirs()):
+        for f in sorted(d.glob("*.json")):
+            out[f.stem] = f
+    return out
+
+
+def parse_preset(text: str | bytes, source: str = "preset") -> FishParams:
+    """Parse preset JSON text as data only; any problem raises ParamError."""
+    if len(text) > MAX_PRESET_BYTES:
+        raise ParamError(f"{source}: {len(text)} bytes is too large for a preset "
+                         f"(limit {MAX_PRESET_BYTES // 1024} KiB)")
+    if isinstance(text, bytes):
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise ParamError(f"{source}: not UTF-8 text ({e.reason})") from None
+    try:
+        data = json.loads(text, parse_constant=_reject_constant)
+    except (json.JSONDecodeError, RecursionError) as e:
+        raise ParamError(f"{source}: not valid JSON ({e})") from None
+    try:
+        return FishParams.from_dict(data)
+    except TypeError as e:  # e.g. a dataclass given an odd argument
+        raise ParamError(f"{source}: {e}") from None
+    except ParamError as e:
+        raise ParamError(f"{source}: {e}") from None
+
+
+def _reject_constant(name: str) -> float:
+    raise ParamError(f"{name} is not allowed in a preset: use a finite number")
+
+
+def load_preset(name_or_path: str | Path) -> FishParams:
+    """Load a shipped preset by name (e.g. 'p4') or any preset file by path."""
+    path = Path(name_or_path)
+    shipped = list_presets()
+    if str(name_or_path) in shipped and not path.is_file():
+        path = shipped[str(name_or_path)]
+    if not path.is_file():
+        raise ParamError(f"preset {str(name_or_path)!r} not found: give a file path or one "
+                         f"of {', '.join(sorted(shipped)) or '(none shipped)'}")
+    if path.stat().st_size > MAX_PRESET_BYTES:
+        raise ParamError(f"{path.name}: {path.stat().st_size} bytes is too large for a "
+                         f"preset (limit {MAX_PRESET_BYTES // 1024} KiB)")
+    return parse_preset(path.read_bytes(), path.name)
+
+
+def save_preset(params: FishParams, path: str | Path) -> Path:
+    """Write params as a JSON preset file."""
+    path = Path(path)
+    path.write_text(json.dumps(params.to_dict(), indent=2) + "\n", encoding="utf-8")
+    return path

@@ -1,0 +1,488 @@
+"""The virtual fish school: the paper's five layers, vectorised over N fish.
+
+Body frame: forward +X, left +Y, up +Z (right-handed, world Z up). The paper's frame is
+left-handed (x right, y up, z forward); its force components map as
+forward = z, up = y, right = x. The balance sense keeps the body upright (no roll
+torque exists in eq. 9), so the attitude is a heading (yaw about world Z) and a pitch.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from . import rng
+from .params import FishParams, ParamError
+
+DEG = math.pi / 180.0
+ACCELERATE, GLIDE, CRUISE, BRAKE = range(4)
+FREE, TARGET = range(2)
+_VARIETY_COUNTER = 1 << 40  # counters reserved for per-fish variety factors
+_INIT_COUNTER = (1 << 40) + 64  # counters reserved for default initial states
+
+
+class SimCancelled(Exception):
+    """The progress callback asked the simulation to stop."""
+
+
+@dataclass(frozen=True)
+class Tank:
+    """A box: rigid frame ``matrix`` (tank to world) and inner edge lengths ``size``."""
+
+    matrix: np.ndarray
+    size: np.ndarray
+
+    def __post_init__(self) -> None:
+        m = np.asarray(self.matrix, dtype=np.float64)
+        s = np.asarray(self.size, dtype=np.float64)
+        if m.shape != (4, 4) or not np.all(np.isfinite(m)):
+            raise ParamError("tank matrix: must be a finite 4x4 matrix")
+        r = m[:3, :3]
+        if not np.allclose(r.T @ r, np.eye(3), atol=1e-6) or np.linalg.det(r) < 0:
+            raise ParamError("tank matrix: must be a rotation and translation only "
+                             "(use Tank.from_box for scaled or mirrored objects)")
+        if s.shape != (3,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
+            raise ParamError(f"tank size {s.tolist()}: every edge must be a positive "
+                             "length in metres; give the tank object a real volume")
+        object.__setattr__(self, "matrix", m)
+        object.__setattr__(self, "size", s)
+
+    @classmethod
+    def from_box(cls, matrix_world, local_min, local_max) -> Tank:
+        """The tank of a box with local bounds under any rotation, scale or mirror."""
+        m = np.asarray(matrix_world, dtype=np.float64)
+        lo, hi = np.asarray(local_min, float), np.asarray(local_max, float)
+        if m.shape != (4, 4) or not np.all(np.isfinite(m)):
+            raise ParamError("tank matrix: must be a finite 4x4 matrix")
+        cols = m[:3, :3]
+        scale = np.linalg.norm(cols, axis=0)
+        edge = (hi - lo) * scale
+        if np.any(edge <= 1e-9) or not np.all(np.isfinite(edge)):
+            raise ParamError(f"tank has zero or negative size {np.round(edge, 6).tolist()} m: "
+                             "give the tank object a volume (check its scale and mesh)")
+        axes = cols / scale
+        if not np.allclose(axes.T @ axes, np.eye(3), atol=1e-4):
+            raise ParamError("tank is sheared (non-uniform scale under a rotated parent): "
+                             "apply the transform or unparent the tank")
+        if np.linalg.det(axes) < 0:  # mirrored: a box is symmetric, flip one axis back
+            axes[:, 2] = -axes[:, 2]
+        centre = m[:3, :3] @ ((lo + hi) / 2) + m[:3, 3]
+        rigid = np.eye(4)
+        rigid[:3, :3], rigid[:3, 3] = axes, centre
+        return cls(rigid, edge)
+
+    def to_local(self, world: np.ndarray) -> np.ndarray:
+        """World points (..., 3) into tank coordinates."""
+        return (world - self.matrix[:3, 3]) @ self.matrix[:3, :3]
+
+
+@dataclass(frozen=True)
+class Food:
+    """Food points, optionally moving: ``positions[k]`` at ``times[k]`` (linear between)."""
+
+    times: np.ndarray
+    positions: np.ndarray
+
+    def __post_init__(self) -> None:
+        t = np.atleast_1d(np.asarray(self.times, dtype=np.float64))
+        pos = np.asarray(self.positions, dtype=np.float64)
+        if pos.ndim == 2:
+            pos = pos[None]
+        if pos.ndim != 3 or pos.shape[2] != 3 or pos.shape[0] != t.shape[0]:
+            raise ParamError("food: positions must be (K, M, 3) for K times")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(pos))):
+            raise ParamError("food: times and positions must be finite")
+        if np.any(np.diff(t) <= 0):
+            raise ParamError("food: times must increase")
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "positions", pos)
+
+    @property
+    def count(self) -> int:
+        return self.positions.shape[1]
+
+    def at(self, t: float) -> np.ndarray:
+        """Food positions (M, 3) at time t."""
+        ts = self.times
+        if t <= ts[0] or len(ts) == 1:
+            return self.positions[0]
+        if t >= ts[-1]:
+            return self.positions[-1]
+        k = int(np.searchsorted(ts, t, side="right")) - 1
+        w = (t - ts[k]) / (ts[k + 1] - ts[k])
+        return self.positions[k] * (1 - w) + self.positions[k + 1] * w
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """The scene-level settings of one simulation run."""
+
+    tank: Tank
+    fps: float = 24.0
+    n_frames: int = 241
+    seed: int = 0
+    dt: float = 1.0 / 120.0
+    food: Food | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.tank, Tank):
+            raise ParamError("tank: a Tank is required")
+        for name, lo, hi in (("fps", 1e-3, 1000.0), ("dt", 1e-4, 0.1)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                    math.isfinite(v) and lo <= v <= hi):
+                raise ParamError(f"{name} = {v!r}: must be a number in [{lo:g}, {hi:g}]")
+        if isinstance(self.n_frames, bool) or not isinstance(self.n_frames, (int, np.integer)) \
+                or self.n_frames < 1:
+            raise ParamError(f"n_frames = {self.n_frames!r}: must be a whole number >= 1 "
+                             "(is the frame range's end before its start?)")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
+            raise ParamError(f"seed = {self.seed!r}: must be a whole number")
+
+
+@dataclass
+class SimResult:
+    """Sampled output of one run: arrays (T, N, ...) at the output frame rate."""
+
+    time: np.ndarray
+    position: np.ndarray
+    quaternion: np.ndarray
+    speed: np.ndarray
+    module: np.ndarray
+    mode: np.ndarray
+    fin_angle: np.ndarray
+    fin_phase: np.ndarray
+    yaw: np.ndarray
+    pitch: np.ndarray
+    angular_speed: np.ndarray
+    body_length: np.ndarray
+    contained_count: np.ndarray
+    transition_counts: np.ndarray
+    food_eaten_time: np.ndarray
+    food_eaten_by: np.ndarray
+    tank_matrix: np.ndarray
+    tank_size: np.ndarray
+    fps: float
+    params: str
+    extra: dict = field(default_factory=dict)
+
+    def arrays(self) -> dict:
+        """Every field as a name -> array dict (the npz layout)."""
+        out = {k: np.asarray(v) for k, v in vars(self).items() if k != "extra"}
+        out.update(self.extra)
+        return out
+
+    def save_npz(self, path) -> None:
+        np.savez_compressed(path, **self.arrays())
+
+
+def _stack(fish: list[FishParams], keys: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-fish parameter arrays, with each fish's individual variety applied."""
+    cols: dict[str, list] = {}
+    for fp in fish:
+        for gname in ("selection", "accelerate", "glide", "brake", "senses", "posture",
+                      "actuator", "fin", "individual"):
+            for k, v in vars(getattr(fp, gname)).items():
+                cols.setdefault(k, []).append(v)
+    a = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
+    var = a["variety"]
+    for slot, name in enumerate(("force", "mass", "max_speed", "max_angular_speed",
+                                 "a_phi", "body_length")):
+        a[name] = a[name] * (1.0 + var * rng.symmetric(keys, _VARIETY_COUNTER, slot))
+    a["a_phi"] = np.minimum(a["a_phi"], 89.0)
+    # Cumulative rows for the Markov draws: (N, mode, from, to).
+    mats = np.stack([a["free_matrix"], a["target_matrix"]], axis=1)
+    a["cum"] = np.cumsum(mats, axis=3)
+    return a
+
+
+def _forward(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    cp = np.cos(pitch)
+    return np.stack([cp * np.cos(yaw), cp * np.sin(yaw), np.sin(pitch)], axis=-1)
+
+
+def body_quaternion(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray | float = 0.0
+                    ) -> np.ndarray:
+    """w, x, y, z of Rz(yaw) * Ry(-pitch) * Rx(roll); continuous in unwrapped yaw."""
+    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
+    cp, sp = np.cos(-pitch / 2), np.sin(-pitch / 2)
+    cr, sr = np.cos(np.asarray(roll) / 2), np.sin(np.asarray(roll) / 2)
+    w = cy * cp * cr + sy * sp * sr
+    x = cy * cp * sr - sy * sp * cr
+    y = cy * sp * cr + sy * cp * sr
+    z = sy * cp * cr - cy * sp * sr
+    return np.stack(np.broadcast_arrays(w, x, y, z), axis=-1)
+
+
+def _sample_plan(fps: float, n_frames: int, rate: float):
+    """Internal step index and fraction for each output sample (exact for shared times)."""
+    t = np.arange(n_frames, dtype=np.float64) / fps
+    s = t * rate
+    step = np.floor(s + 1e-9).astype(np.int64)
+    frac = np.clip(s - step, 0.0, 1.0)
+    return t, step, frac
+
+
+def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
+             initial_position=None, initial_yaw=None, initial_pitch=None,
+             progress: Callable[[float], bool] | None = None) -> SimResult:
+    """Run the school for ``config.n_frames`` samples at ``config.fps``."""
+    if not fish:
+        raise ParamError("nothing to simulate: the school has no fish")
+    if not all(isinstance(f, FishParams) for f in fish):
+        raise ParamError("fish: every entry must be a FishParams")
+    n = len(fish)
+    seeds = np.arange(n) if fish_seeds is None else np.asarray(fish_seeds, dtype=np.int64)
+    if seeds.shape != (n,):
+        raise ParamError(f"fish_seeds: need one seed per fish ({n}), got {seeds.shape}")
+    dt = float(config.dt)
+    keys = rng.fish_keys(config.seed, seeds)
+    P = _stack(fish, keys)
+    for i, f in enumerate(fish):
+        if f.selection.decision_interval < dt - 1e-12:
+            raise ParamError(f"fish {i} ({f.name}): selection.decision_interval = "
+                             f"{f.selection.decision_interval:g} s is shorter than the "
+                             f"simulation step {dt:g} s; raise it or lower the step")
+    tank = config.tank
+    half = tank.size / 2.0
+    margin = np.minimum(P["body_length"] / 2.0, 0.45 * half.min())
+    if np.any(P["body_length"] >= tank.size.min()):
+        i = int(np.argmax(P["body_length"] >= tank.size.min()))
+        raise ParamError(f"fish {i} ({fish[i].name}) is {P['body_length'][i]:.3g} m long, "
+                         f"larger than the tank's smallest edge {tank.size.min():.3g} m: "
+                         "make the tank bigger or the fish smaller")
+    R = tank.matrix[:3, :3]
+    centre = tank.matrix[:3, 3]
+
+    # ---- initial state -------------------------------------------------------------
+    if initial_position is None:
+        u3 = np.stack([rng.symmetric(keys, _INIT_COUNTER, k) for k in range(3)], axis=1)
+        pos = centre + (u3 * (half - margin[:, None]) * 0.8) @ R.T
+    else:
+        pos = np.array(initial_position, dtype=np.float64).reshape(n, 3)
+        local = tank.to_local(pos)
+        out = np.any(np.abs(local) > half + 1e-9, axis=1)
+        if not np.all(np.isfinite(pos)):
+            raise ParamError("initial positions must be finite numbers")
+        if np.any(out):
+            i = int(np.argmax(out))
+            raise ParamError(f"fish {i} starts outside the tank at {np.round(pos[i], 4).tolist()}"
+                             ": move it inside the tank object")
+        pos = centre + np.clip(local, -(half - margin[:, None]), half - margin[:, None]) @ R.T
+    yaw = (rng.symmetric(keys, _INIT_COUNTER, 3) * math.pi if initial_yaw is None
+           else np.array(initial_yaw, dtype=np.float64).reshape(n))
+    pitch = (np.zeros(n) if initial_pitch is None
+             else np.array(initial_pitch, dtype=np.float64).reshape(n))
+    max_pitch = P["max_pitch"] * DEG
+    pitch = np.clip(pitch, -max_pitch, max_pitch)
+    speed = 0.3 * P["max_speed"] * rng.uniform(keys, _INIT_COUNTER, 4)
+    w_pitch = np.zeros(n)
+    w_yaw = np.zeros(n)
+    fin_phase = 2 * math.pi * rng.uniform(keys, _INIT_COUNTER, 5)
+    module = np.full(n, CRUISE, dtype=np.int64)
+    decision_count = np.zeros(n, dtype=np.int64)
+    interval_steps = np.maximum(1, np.round(P["decision_interval"] / dt)).astype(np.int64)
+    next_decision = np.zeros(n, dtype=np.int64)
+    r_theta = np.zeros(n)
+    r_phi = np.zeros(n)
+    wall_until = np.full(n, -np.inf)
+    wall_dir = np.zeros((n, 3))
+    food_until = np.full(n, -np.inf)
+    food_idx = np.zeros(n, dtype=np.int64)
+    contained = np.zeros(n, dtype=np.int64)
+    counts = np.zeros((2, 4, 4), dtype=np.int64)
+    food = config.food
+    m_food = food.count if food is not None else 0
+    eaten_time = np.full(m_food, np.nan)
+    eaten_by = np.full(m_food, -1, dtype=np.int64)
+    alive = np.ones(m_food, dtype=bool)
+
+    # Derived per-fish constants.
+    inertia = P["mass"] * P["body_radius"] ** 2
+    k_fin = 2 * math.pi / (P["stride"] * P["body_length"])
+    drag_v = P["c_d"] * P["rho"] * P["area_v"] / 2.0
+    drag_w = P["c_d"] * P["rho"] * P["area_w"] / 2.0
+    cos_half_fov = np.cos(np.minimum(P["fov"], 360.0) * DEG / 2.0)
+    see_all = P["fov"] >= 360.0
+    view = P["view_range"]
+    memory = P["memory_time"]
+    max_steer = P["max_steer"] * DEG
+    lead = P["steer_lead"]
+    half_len = P["body_length"] / 2.0
+    rows = np.arange(n)
+    normals = np.concatenate([R.T, -R.T])  # (6, 3) outward wall normals, world
+
+    # ---- output buffers and sampling plan -------------------------------------------
+    rate = 1.0 / dt
+    times, s_step, s_frac = _sample_plan(float(config.fps), int(config.n_frames), rate)
+    T = len(times)
+    out_pos = np.empty((T, n, 3))
+    out_yaw = np.empty((T, n))
+    out_pitch = np.empty((T, n))
+    out_speed = np.empty((T, n))
+    out_phase = np.empty((T, n))
+    out_w = np.empty((T, n))
+    out_module = np.empty((T, n), dtype=np.int8)
+    out_mode = np.empty((T, n), dtype=np.int8)
+    total_steps = int(s_step[-1]) + 1
+    bounds = np.searchsorted(s_step, np.arange(total_steps + 1), side="left")
+    report_every = max(1, total_steps // 100)
+
+    for step in range(total_steps):
+        t = step * dt
+        fwd = _forward(yaw, pitch)
+
+        # -- layer 1-2: vision and sensory memory -------------------------------------
+        local = (pos - centre) @ R
+        dist = np.concatenate([half - local, half + local], axis=1)  # (n, 6)
+        facing = fwd @ normals.T  # cos(angle) between forward and each outward normal
+        # A wall is a target when it is in view and the fish is heading toward it.
+        seen = ((dist < view[:, None]) & (facing > 0.0)
+                & (see_all[:, None] | (facing > cos_half_fov[:, None])))
+        any_wall = seen.any(axis=1)
+        if any_wall.any():
+            weight = np.where(seen, 1.0 - dist / np.maximum(view[:, None], 1e-9), 0.0)
+            push = -(weight @ normals) * 2.0
+            into = np.where(seen, np.maximum(facing, 0.0), 0.0) @ normals
+            desired = fwd - into + push
+            wall_dir[any_wall] = desired[any_wall]
+            wall_until[any_wall] = t + memory[any_wall]
+        food_active = np.zeros(n, dtype=bool)
+        if m_food and alive.any():
+            fpos = food.at(t)
+            head = pos + fwd * half_len[:, None]
+            rel = fpos[None, :, :] - head[:, None, :]
+            fd = np.linalg.norm(rel, axis=2)  # (n, m)
+            eat = (fd < P["eat_distance"][:, None]) & alive[None, :]
+            if eat.any():
+                for j in np.flatnonzero(eat.any(axis=0)):
+                    eaten_by[j] = int(np.argmax(eat[:, j]))
+                    eaten_time[j] = t
+                alive &= ~eat.any(axis=0)
+            cosang = np.einsum("nmk,nk->nm", rel, fwd) / np.maximum(fd, 1e-12)
+            vis = (alive[None, :] & (fd < view[:, None])
+                   & (see_all[:, None] | (cosang > cos_half_fov[:, None])))
+            sees_food = vis.any(axis=1)
+            nearest = np.argmin(np.where(vis, fd, np.inf), axis=1)
+            food_idx[sees_food] = nearest[sees_food]
+            food_until[sees_food] = t + memory[sees_food]
+            food_active = (food_until > t) & alive[food_idx]
+            target_dir = np.where(food_active[:, None], fpos[food_idx] - head, wall_dir)
+        else:
+            target_dir = wall_dir
+        wall_active = wall_until > t
+        mode = (wall_active | food_active).astype(np.int64)
+
+        # -- layer 3, stage 1: Markov selection on the decision interval ---------------
+        due = next_decision == step
+        if due.any():
+            idx = np.flatnonzero(due)
+            kd, cd = keys[idx], decision_count[idx]
+            u = rng.uniform(kd, cd, 0)
+            cum = P["cum"][idx, mode[idx], module[idx]]  # (k, 4)
+            new = np.minimum((u[:, None] >= cum[:, :3]).sum(axis=1), 3)
+            np.add.at(counts, (mode[idx], module[idx], new), 1)
+            module[idx] = new
+            # -- stage 2: the module's random draws, held until the next selection ----
+            r_theta[idx] = P["a_theta"][idx] * rng.symmetric(kd, cd, 1)
+            r_phi[idx] = P["a_phi"][idx] * rng.symmetric(kd, cd, 2)
+            decision_count[idx] += 1
+            next_decision[idx] += interval_steps[idx]
+
+        # -- layer 3-4: motion generation and actuator --------------------------------
+        acc = module == ACCELERATE
+        if acc.any():
+            # Posture control bias (balance sense) and target aiming shift theta/phi.
+            theta_off = r_theta + P["posture_bias"] * (pitch / DEG)
+            phi_off = r_phi.copy()
+            tgt = acc & (mode == TARGET)
+            if tgt.any():
+                d = target_dir[tgt]
+                fw = fwd[tgt]
+                left = np.stack([-np.sin(yaw[tgt]), np.cos(yaw[tgt]), np.zeros(tgt.sum())], 1)
+                upb = np.cross(fw, left)
+                df, dl, du = (d * fw).sum(1), (d * left).sum(1), (d * upb).sum(1)
+                e_yaw = np.arctan2(dl, df) - w_yaw[tgt] * lead[tgt]
+                e_pitch = np.arctan2(du, np.hypot(df, dl)) - w_pitch[tgt] * lead[tgt]
+                ms = max_steer[tgt]
+                phi_off[tgt] += np.clip(e_yaw, -ms, ms) / DEG
+                theta_off[tgt] -= np.clip(e_pitch, -ms, ms) / DEG
+            theta = (90.0 + np.clip(theta_off, -89.0, 89.0)) * DEG  # eq. 3
+            phi = (90.0 + np.clip(phi_off, -89.0, 89.0)) * DEG  # eq. 4
+            F = P["force"]
+            fx = F * np.sin(theta) * np.cos(phi)  # eq. 5, paper x: right
+            fy = F * np.cos(theta)  # eq. 6, paper y: up
+            fz = F * np.sin(theta) * np.sin(phi)  # eq. 7, paper z: forward
+            # eq. 8: thrust along the body axis; eq. 9: -y pitches, x yaws (to the right).
+            speed = np.where(acc, speed + fz / P["mass"] * dt, speed)  # eq. 10
+            w_pitch = np.where(acc, w_pitch + fy / inertia * dt, w_pitch)  # eq. 11
+            w_yaw = np.where(acc, w_yaw - fx / inertia * dt, w_yaw)
+        # Glide, cruise and brake: drag D = C_D rho u^2 S / 2 (eqs. 12-16).
+        bv = np.where(module == GLIDE, 1.0, np.where(module == BRAKE, P["b_v"], 0.0))
+        bw = np.where(acc, 0.0, np.where(module == BRAKE, P["b_w"], 1.0))
+        wmag2 = w_pitch * w_pitch + w_yaw * w_yaw
+        speed = speed * (1.0 - np.clip(bv * drag_v * speed * speed * dt, 0.0, 1.0))
+        wdecay = 1.0 - np.clip(bw * drag_w * wmag2 * dt, 0.0, 1.0)
+        w_pitch = w_pitch * wdecay
+        w_yaw = w_yaw * wdecay
+        # Physical constraints: maximum speed and angular speed.
+        speed = np.clip(speed, 0.0, P["max_speed"])
+        wmag = np.sqrt(w_pitch * w_pitch + w_yaw * w_yaw)
+        scale = np.where(wmag > P["max_angular_speed"],
+                         P["max_angular_speed"] / np.maximum(wmag, 1e-300), 1.0)
+        w_pitch = w_pitch * scale
+        w_yaw = w_yaw * scale
+
+        # -- layer 5: move the body and beat the fin (eqs. 17-18) ----------------------
+        prev = (pos, yaw, pitch, speed, fin_phase)
+        yaw = yaw + w_yaw * dt
+        new_pitch = pitch + w_pitch * dt
+        hit = np.abs(new_pitch) > max_pitch
+        w_pitch = np.where(hit, 0.0, w_pitch)
+        pitch = np.clip(new_pitch, -max_pitch, max_pitch)
+        pos = pos + _forward(yaw, pitch) * (speed * dt)[:, None]
+        # Hard containment: the soft avoidance failed, keep the fish inside.
+        local = (pos - centre) @ R
+        lim = half[None, :] - margin[:, None]
+        outside = np.any(np.abs(local) > lim, axis=1)
+        if outside.any():
+            contained += outside
+            pos = np.where(outside[:, None], centre + np.clip(local, -lim, lim) @ R.T, pos)
+        fin_phase = fin_phase + k_fin * speed * dt
+
+        # -- sample the output instants that fall in [t, t + dt] -----------------------
+        j0, j1 = bounds[step], bounds[step + 1]
+        if j1 > j0:
+            fr = s_frac[j0:j1][:, None]
+            p0, y0, pi0, sp0, ph0 = prev
+            out_pos[j0:j1] = p0 + (pos - p0) * fr[:, :, None]
+            out_yaw[j0:j1] = y0 + (yaw - y0) * fr
+            out_pitch[j0:j1] = pi0 + (pitch - pi0) * fr
+            out_speed[j0:j1] = speed  # speed is what carried the body through this step
+            out_phase[j0:j1] = ph0 + (fin_phase - ph0) * fr
+            out_w[j0:j1] = np.hypot(w_pitch, w_yaw)
+            out_module[j0:j1] = module
+            out_mode[j0:j1] = mode
+        if progress is not None and step % report_every == 0:
+            if progress(step / total_steps) is False:
+                raise SimCancelled("simulation cancelled")
+
+    quat = body_quaternion(out_yaw, out_pitch)
+    fin_max = np.array([f.fin.fin_max_angle for f in fish]) * DEG
+    params = json.dumps({"fish": [f.to_dict() for f in fish],
+                         "config": {"fps": config.fps, "n_frames": config.n_frames,
+                                    "seed": config.seed, "dt": dt,
+                                    "fish_seeds": seeds.tolist()}})
+    return SimResult(
+        time=times, position=out_pos, quaternion=quat, speed=out_speed,
+        module=out_module, mode=out_mode,
+        fin_angle=fin_max[None, :] * np.sin(out_phase), fin_phase=out_phase,
+        yaw=out_yaw, pitch=out_pitch, angular_speed=out_w, body_length=P["body_length"],
+        contained_count=contained, transition_counts=counts,
+        food_eaten_time=eaten_time, food_eaten_by=eaten_by,
+        tank_matrix=tank.matrix.copy(), tank_size=tank.size.copy(),
+        fps=float(config.fps), params=params)

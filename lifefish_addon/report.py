@@ -1,0 +1,213 @@
+"""Report on a simulation ``.npz``: ``metrics.json`` plus paper-style figures.
+
+Command line::
+
+    python -m lifefish_addon.report trace.npz out_dir
+
+writes ``out_dir/metrics.json``, ``trajectory.png`` (Fig. 1), ``spectrum.png``
+(Figs. 2/10) and ``acceleration.png`` (Fig. 3). matplotlib is needed only here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from typing import Any
+
+import numpy as np
+
+from .core import analysis
+
+MAX_TRACE_FISH = 5
+
+
+def _load(path: str) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as npz:
+        return {k: npz[k] for k in npz.files}
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise RuntimeError(
+            "the report figures need matplotlib: pip install matplotlib"
+        ) from exc
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _fmt(v: Any, spec: str = ".2f") -> str:
+    return (
+        "n/a"
+        if v is None or (isinstance(v, float) and not math.isfinite(v))
+        else format(v, spec)
+    )
+
+
+def _plot_trajectory(plt, data: dict[str, np.ndarray], path: str) -> None:
+    tank = data.get("tank_matrix")
+    pos = analysis.tank_frame_positions(np.asarray(data["position"], float), tank)
+    if pos.ndim == 2:
+        pos = pos[:, None, :]
+    fig, ax = plt.subplots(figsize=(7.0, 4.6), dpi=110)
+    if "tank_size" in data:
+        sx, _, sz = np.asarray(data["tank_size"], float).ravel()[:3]
+        ax.add_patch(
+            plt.Rectangle(
+                (-sx / 2, -sz / 2), sx, sz, fill=False, lw=1.5, ec="0.3", label="tank"
+            )
+        )
+    n_show = min(MAX_TRACE_FISH, pos.shape[1])
+    for k in range(n_show):
+        (line,) = ax.plot(pos[:, k, 0], pos[:, k, 2], lw=0.9, label=f"fish {k}")
+        ax.plot(pos[0, k, 0], pos[0, k, 2], "o", ms=4, color=line.get_color())
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("horizontal x in tank frame [m]")
+    ax.set_ylabel("vertical z [m]")
+    dur = (pos.shape[0] - 1) / analysis.sample_rate(data)
+    ax.set_title(
+        f"Movement trace (side view), {n_show} of {pos.shape[1]} fish, {dur:.0f} s"
+    )
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _plot_spectrum(plt, data: dict[str, np.ndarray], path: str) -> None:
+    fs = analysis.sample_rate(data)
+    spec = analysis.trace_spectra(
+        np.asarray(data["position"], float), fs, data.get("tank_matrix")
+    )
+    band = spec["band"]
+    freqs = spec["freqs"]
+    fig, ax = plt.subplots(figsize=(7.0, 4.8), dpi=110)
+    colors = {"horizontal": "tab:blue", "vertical": "tab:red"}
+    anchor = None
+    for key, c in colors.items():
+        power = spec[key]
+        if power.size == 0:
+            continue
+        ax.loglog(freqs, power, color=c, lw=0.6, alpha=0.35)
+        fb, pb = analysis.binned_spectrum(freqs, power, band)
+        slope = spec[f"{key}_slope"]
+        ax.loglog(fb, pb, "o", color=c, ms=4, label=f"{key} (binned)")
+        if fb.size >= 3 and math.isfinite(slope):
+            b, a = np.polyfit(np.log10(fb), np.log10(pb), 1)
+            ax.loglog(
+                fb,
+                10 ** (a + b * np.log10(fb)),
+                "-",
+                color=c,
+                lw=2,
+                label=f"{key} fit: slope {slope:.2f}",
+            )
+            if anchor is None:  # 1/f line through the first fit at the band centre
+                fc = math.sqrt(band[0] * band[1])
+                anchor = (fc, 10 ** (a + b * math.log10(fc)))
+    if anchor is not None:
+        f_ref = np.array([band[0], band[1]])
+        ax.loglog(
+            f_ref, anchor[1] * anchor[0] / f_ref, "k--", lw=1, label="1/f reference"
+        )
+    for edge in band:
+        ax.axvline(edge, color="0.6", lw=0.8, ls=":")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("power [m$^2$/Hz]")
+    ax.set_title(
+        f"Power spectrum of the movement trace, band {band[0]:.2g}-{band[1]:.2g} Hz"
+    )
+    ax.legend(fontsize=8, loc="lower left")
+    ax.grid(alpha=0.3, which="both")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _plot_acceleration(
+    plt, data: dict[str, np.ndarray], metrics: dict[str, Any], path: str
+) -> None:
+    fs = analysis.sample_rate(data)
+    acc = analysis.accelerations(np.asarray(data["speed"], float), fs)
+    dens, edges = analysis.acceleration_histogram(acc)
+    centers = 0.5 * (edges[:-1] + edges[1:])
+    fig, ax = plt.subplots(figsize=(7.0, 4.6), dpi=110)
+    ax.bar(
+        centers,
+        dens,
+        width=np.diff(edges),
+        color="tab:blue",
+        alpha=0.8,
+        ec="white",
+        lw=0.3,
+    )
+    ax.axvline(0.0, color="k", lw=0.8)
+    a = metrics["acceleration"]
+    ax.set_title(
+        f"Acceleration distribution: skewness {_fmt(a['skewness'], '.4f')} "
+        f"(paper, real fish: -0.05475)"
+    )
+    ax.set_xlabel("tangential acceleration [m/s$^2$]")
+    ax.set_ylabel("probability density")
+    ax.text(
+        0.98,
+        0.95,
+        f"n = {acc.size}\nstd = {_fmt(a['std'], '.3g')} m/s$^2$",
+        transform=ax.transAxes,
+        ha="right",
+        va="top",
+        fontsize=9,
+    )
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def analyze_npz(path: str, out_dir: str) -> dict[str, Any]:
+    """Summarise ``path`` into ``out_dir``: metrics.json and the three PNG figures.
+
+    Raises RuntimeError (saying ``pip install matplotlib``) if matplotlib is missing;
+    metrics.json is written before that check.
+    Returns the metrics dict (as written to metrics.json).
+    """
+    data = _load(path)
+    metrics = analysis.summarize(data)
+    os.makedirs(out_dir, exist_ok=True)
+    with open(os.path.join(out_dir, "metrics.json"), "w", encoding="utf-8") as fh:
+        json.dump(metrics, fh, indent=2, allow_nan=False)
+    plt = _pyplot()  # after metrics.json, so the numbers survive a missing matplotlib
+    _plot_trajectory(plt, data, os.path.join(out_dir, "trajectory.png"))
+    _plot_spectrum(plt, data, os.path.join(out_dir, "spectrum.png"))
+    _plot_acceleration(plt, data, metrics, os.path.join(out_dir, "acceleration.png"))
+    return metrics
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Command line entry point."""
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawTextHelpFormatter
+    )
+    ap.add_argument("npz", help="simulation output (.npz)")
+    ap.add_argument("out_dir", help="folder for metrics.json and the figures")
+    args = ap.parse_args(argv)
+    m = analyze_npz(args.npz, args.out_dir)
+    s = m["spectra"]
+    print(
+        f"acceleration skewness {_fmt(m['acceleration']['skewness'], '.4f')}; "
+        f"spectral slopes horizontal {_fmt(s['horizontal_slope'])}, "
+        f"vertical {_fmt(s['vertical_slope'])} over {s['band_hz']} Hz; "
+        f"written to {args.out_dir}"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
