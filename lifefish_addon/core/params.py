@@ -129,8 +129,8 @@ class Senses(_Group):
     steer_lead: float = p(0.25, 0.0, 5.0, "s", "Steer Lead",
                           "Aim correction for the current turn rate (time the fish looks "
                           "ahead); damps overshoot when aiming at a target")
-    eat_distance: float = p(0.01, 0.0, 1.0, "m", "Eat Distance",
-                            "Food closer than this to the fish's head is eaten")
+    eat_distance: float = p(0.015, 0.0, 1.0, "m", "Eat Distance",
+                            "Food closer than this to the fish's head is eaten (its snap reach)")
 
 
 @dataclass(frozen=True)

@@ -125,7 +125,7 @@ class SimConfig:
     fps: float = 24.0
     n_frames: int = 241
     seed: int = 0
-    dt: float = 1.0 / 120.0
+    dt: float = 1.0 / 60.0
     food: Food | None = None
 
     def __post_init__(self) -> None:
@@ -332,9 +332,9 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     bounds = np.searchsorted(s_step, np.arange(total_steps + 1), side="left")
     report_every = max(1, total_steps // 100)
 
+    fwd = _forward(yaw, pitch)
     for step in range(total_steps):
         t = step * dt
-        fwd = _forward(yaw, pitch)
 
         # -- layer 1-2: vision and sensory memory -------------------------------------
         local = (pos - centre) @ R
@@ -425,12 +425,13 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         bv = np.where(module == GLIDE, 1.0, np.where(module == BRAKE, P["b_v"], 0.0))
         bw = np.where(acc, 0.0, np.where(module == BRAKE, P["b_w"], 1.0))
         wmag2 = w_pitch * w_pitch + w_yaw * w_yaw
-        speed = speed * (1.0 - np.clip(bv * drag_v * speed * speed * dt, 0.0, 1.0))
-        wdecay = 1.0 - np.clip(bw * drag_w * wmag2 * dt, 0.0, 1.0)
+        # Coefficients are >= 0 by validation, so only the bound D dt <= 1 is needed.
+        speed = speed * (1.0 - np.minimum(bv * drag_v * speed * speed * dt, 1.0))
+        wdecay = 1.0 - np.minimum(bw * drag_w * wmag2 * dt, 1.0)
         w_pitch = w_pitch * wdecay
         w_yaw = w_yaw * wdecay
         # Physical constraints: maximum speed and angular speed.
-        speed = np.clip(speed, 0.0, P["max_speed"])
+        speed = np.minimum(np.maximum(speed, 0.0), P["max_speed"])
         wmag = np.sqrt(w_pitch * w_pitch + w_yaw * w_yaw)
         scale = np.where(wmag > P["max_angular_speed"],
                          P["max_angular_speed"] / np.maximum(wmag, 1e-300), 1.0)
@@ -443,8 +444,9 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         new_pitch = pitch + w_pitch * dt
         hit = np.abs(new_pitch) > max_pitch
         w_pitch = np.where(hit, 0.0, w_pitch)
-        pitch = np.clip(new_pitch, -max_pitch, max_pitch)
-        pos = pos + _forward(yaw, pitch) * (speed * dt)[:, None]
+        pitch = np.minimum(np.maximum(new_pitch, -max_pitch), max_pitch)
+        fwd = _forward(yaw, pitch)
+        pos = pos + fwd * (speed * dt)[:, None]
         # Hard containment: the soft avoidance failed, keep the fish inside.
         local = (pos - centre) @ R
         lim = half[None, :] - margin[:, None]

@@ -1,0 +1,138 @@
+"""Command line: ``simulate`` and ``analyze`` need only numpy; ``bake``/``render`` need bpy."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+
+from .core.params import ParamError, load_preset
+from .core.simulate import Food, SimConfig, Tank, simulate
+
+
+class CliError(Exception):
+    """A problem with the arguments: printed as one line, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2
+        raise CliError(message)
+
+
+def _floats(text: str, n: int, what: str) -> list[float]:
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise CliError(f"{what} {text!r}: expected {n} comma-separated numbers") from None
+    if len(vals) != n or not all(math.isfinite(v) for v in vals):
+        raise CliError(f"{what} {text!r}: expected {n} finite comma-separated numbers")
+    return vals
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="python -m lifefish_addon",
+                 description="LifeFish: life-like fish motion after Satoi et al.")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    s = sub.add_parser("simulate", help="simulate a school and write an .npz (no bpy)")
+    s.add_argument("--preset", default="sapphire_devil",
+                   help="preset name (p1..p4, sapphire_devil) or a JSON file path")
+    s.add_argument("--fish", type=int, default=1, help="number of fish")
+    s.add_argument("--seconds", type=float, default=60.0, help="duration in seconds")
+    s.add_argument("--fps", type=float, default=24.0, help="output frames per second")
+    s.add_argument("--seed", type=int, default=0, help="random seed")
+    s.add_argument("--dt", type=float, default=1 / 60, help="simulation step in seconds")
+    s.add_argument("--tank", default="0.9,0.45,0.45",
+                   help="tank inner size X,Y,Z in metres (centred at the origin)")
+    s.add_argument("--food", action="append", default=[], metavar="X,Y,Z",
+                   help="a food point in world metres (repeatable)")
+    s.add_argument("--out", required=True, help="output .npz path")
+    a = sub.add_parser("analyze", help="metrics.json and figures from an .npz")
+    a.add_argument("npz")
+    a.add_argument("--out", required=True, help="output folder")
+    b = sub.add_parser("bake", help="open a .blend, bake its school, save it (needs bpy)")
+    b.add_argument("blend")
+    b.add_argument("--out", help="save to this path instead of overwriting")
+    b.add_argument("--seed", type=int, help="override the scene's seed")
+    r = sub.add_parser("render", help="render stills and a clip of a .blend (needs bpy)")
+    r.add_argument("blend")
+    r.add_argument("--out", required=True, help="output folder")
+    r.add_argument("--engines", default="CYCLES,EEVEE", help="comma-separated engines")
+    r.add_argument("--frame", type=int, help="frame for the stills")
+    r.add_argument("--clip-frames", type=int, default=48, help="frames in the MP4 clip")
+    return ap
+
+
+def cmd_simulate(args) -> int:
+    if args.fish < 1:
+        raise CliError(f"--fish {args.fish}: need at least one fish")
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise CliError(f"--seconds {args.seconds}: must be a positive number")
+    if not (math.isfinite(args.fps) and args.fps > 0):
+        raise CliError(f"--fps {args.fps}: must be a positive number")
+    size = np.array(_floats(args.tank, 3, "--tank"))
+    tank = Tank(np.eye(4), size)
+    food = None
+    if args.food:
+        food = Food(np.zeros(1), np.array([_floats(f, 3, "--food") for f in args.food]))
+    params = load_preset(args.preset)
+    cfg = SimConfig(tank=tank, fps=args.fps, n_frames=int(math.floor(args.seconds * args.fps
+                                                                     + 1e-9)) + 1,
+                    seed=args.seed, dt=args.dt, food=food)
+    res = simulate([params] * args.fish, cfg)
+    res.save_npz(args.out)
+    print(f"wrote {args.out}: {args.fish} fish, {len(res.time)} frames at {args.fps:g} fps, "
+          f"hard containment used {int(res.contained_count.sum())} times")
+    return 0
+
+
+def cmd_analyze(args) -> int:
+    from .report import analyze_npz
+
+    try:
+        metrics = analyze_npz(args.npz, args.out)
+    except (OSError, KeyError, ValueError) as e:
+        raise CliError(f"{args.npz}: cannot analyse ({e})") from None
+    acc = metrics.get("acceleration") or {}
+    print(f"wrote {args.out}/metrics.json and figures; acceleration skewness "
+          f"{acc.get('skewness')}")
+    return 0
+
+
+def _need_bpy():
+    try:
+        from .blender import cli_bpy
+    except ImportError as e:
+        raise CliError(f"this command needs Blender's Python module: pip install bpy ({e})"
+                       ) from None
+    return cli_bpy
+
+
+def cmd_bake(args) -> int:
+    info = _need_bpy().bake_file(args.blend, args.out, seed=args.seed)
+    print(f"baked {args.blend}: {info}")
+    return 0
+
+
+def cmd_render(args) -> int:
+    engines = tuple(e.strip().upper() for e in args.engines.split(",") if e.strip())
+    paths = _need_bpy().render_file(args.blend, args.out, engines=engines,
+                                    still_frame=args.frame, clip_frames=args.clip_frames)
+    for p in (paths.values() if isinstance(paths, dict) else paths):
+        print(f"wrote {p}")
+    return 0
+
+
+COMMANDS = {"simulate": cmd_simulate, "analyze": cmd_analyze, "bake": cmd_bake,
+            "render": cmd_render}
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; errors print one line and return 2."""
+    try:
+        args = _parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except (CliError, ParamError) as e:
+        print(f"lifefish: error: {e}", file=sys.stderr)
+        return 2

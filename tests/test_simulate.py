@@ -1,0 +1,239 @@
+"""The simulator core: determinism, sampling, the Markov chain, fin, tank, P1-P4, food."""
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from lifefish_addon.core import analysis
+from lifefish_addon.core.params import FishParams, ParamError, load_preset
+from lifefish_addon.core.simulate import Food, SimConfig, Tank, simulate
+
+TANK = Tank(np.eye(4), np.array([0.9, 0.45, 0.45]))
+
+
+def run(preset="sapphire_devil", n=3, seconds=10.0, fps=24.0, seed=0, **kw):
+    fp = load_preset(preset) if isinstance(preset, str) else preset
+    cfg = SimConfig(tank=kw.pop("tank", TANK), fps=fps,
+                    n_frames=int(math.floor(seconds * fps + 1e-9)) + 1, seed=seed,
+                    food=kw.pop("food", None), dt=kw.pop("dt", 1 / 60))
+    return simulate([fp] * n, cfg, **kw)
+
+
+def test_core_imports_without_bpy():
+    code = ("import sys, lifefish_addon.core.simulate, lifefish_addon.core.analysis, "
+            "lifefish_addon.cli; assert 'bpy' not in sys.modules")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_same_seed_identical_other_seed_different():
+    a, b, c = run(seed=5), run(seed=5), run(seed=6)
+    for k, v in a.arrays().items():
+        assert np.array_equal(v, b.arrays()[k]), k
+    assert not np.allclose(a.position, c.position)
+
+
+def test_fish_i_unchanged_when_school_grows():
+    small, big = run(n=3, seconds=5), run(n=7, seconds=5)
+    assert np.array_equal(small.position, big.position[:, :3])
+    assert np.array_equal(small.fin_angle, big.fin_angle[:, :3])
+
+
+def test_sampling_rate_does_not_change_motion():
+    a, b = run(fps=24, seconds=8), run(fps=48, seconds=8)
+    assert np.allclose(a.time, b.time[::2])
+    assert np.max(np.abs(a.position - b.position[::2])) < 1e-6
+    assert np.max(np.abs(a.quaternion - b.quaternion[::2])) < 1e-9
+
+
+def test_odd_frame_rates_sample_the_same_trajectory():
+    a, b = run(fps=30000 / 1001, seconds=4), run(fps=60, seconds=4)
+    # Same internal motion: positions at 29.97 fps interpolate the 60 fps ones closely.
+    for i, t in enumerate(a.time[:50]):
+        j = int(t * 60)
+        w = t * 60 - j
+        ref = b.position[j] * (1 - w) + b.position[j + 1] * w
+        assert np.max(np.abs(a.position[i] - ref)) < 2e-3
+
+
+def test_markov_transitions_match_matrix_chi_square():
+    fp = load_preset("p4").replace("senses", view_range=0.0)
+    big = Tank(np.eye(4), np.array([500.0, 500.0, 500.0]))
+    res = run(fp, n=40, seconds=120, tank=big)
+    counts = res.transition_counts
+    assert counts[1].sum() == 0  # nothing seen: free swimming only
+    crit = {1: 10.83, 2: 13.82, 3: 16.27}  # chi-square critical values at p = 0.001
+    for i, row in enumerate(np.array(fp.selection.free_matrix)):
+        obs = counts[0, i]
+        assert obs.sum() > 1000
+        nz = row > 0
+        exp = row[nz] * obs.sum()
+        chi2 = float(((obs[nz] - exp) ** 2 / exp).sum())
+        assert chi2 < crit[nz.sum() - 1], (i, obs, exp, chi2)
+        assert obs[~nz].sum() == 0
+
+
+def test_tail_beat_frequency_follows_speed():
+    res = run("p4", n=5, seconds=60, fps=120)
+    fp = load_preset("p4")
+    kl = fp.fin.stride * fp.fin.body_length
+    for i in range(5):
+        beats = np.sum((res.fin_angle[:-1, i] < 0) & (res.fin_angle[1:, i] >= 0))
+        expected = np.sum(res.speed[1:, i]) / 120 / kl
+        assert abs(beats - expected) / expected < 0.05, (i, beats, expected)
+    # Faster fish beat faster: frequency in fast vs slow seconds.
+    assert np.max(np.abs(res.fin_angle)) <= math.radians(fp.fin.fin_max_angle) + 1e-12
+
+
+def test_fifty_fish_ten_minutes_never_leave_tank():
+    res = run("sapphire_devil", n=50, seconds=600, fps=12)
+    local = TANK.to_local(res.position)
+    assert np.all(np.abs(local) <= TANK.size / 2)
+    assert np.all(np.isfinite(res.position))
+
+
+def test_pitch_stays_level_with_default_preset():
+    res = run("sapphire_devil", n=10, seconds=60)
+    assert np.mean(np.abs(res.pitch) < math.radians(30)) >= 0.95
+    # The same from the quaternion, as the analysis reads it.
+    pitch = analysis.pitch_angles(res.quaternion)
+    assert np.allclose(pitch, res.pitch, atol=1e-9)
+
+
+def _stats(preset):
+    res = run(preset, n=10, seconds=60, seed=3)
+    acc = analysis.accelerations(res.speed, res.fps)
+    turn = analysis.turn_rates(res.quaternion, res.fps)
+    free = res.mode[1:] == 0  # turning other than wall avoidance
+    return float(np.std(acc)), float(turn[free].mean())
+
+
+def test_patterns_separate_as_table_2_says():
+    s = {p: _stats(p) for p in ("p1", "p2", "p3", "p4")}
+    for sudden in ("p3", "p4"):
+        for calm in ("p1", "p2"):
+            assert s[sudden][0] >= 2 * s[calm][0], (sudden, calm, s)
+    for complex_ in ("p2", "p4"):
+        for simple in ("p1", "p3"):
+            assert s[complex_][1] >= 2 * s[simple][1], (complex_, simple, s)
+
+
+def test_food_in_view_is_reached_and_eaten():
+    eaten = 0
+    for seed in range(10):
+        start = np.array([[-0.2, 0.0, 0.2]])
+        food = Food(np.zeros(1), np.array([[-0.1, 0.02, 0.22]]))
+        res = run("sapphire_devil", n=1, seconds=10, seed=seed, food=food,
+                  initial_position=start, initial_yaw=[0.0])
+        if np.isfinite(res.food_eaten_time[0]):
+            eaten += 1
+            assert res.food_eaten_time[0] < 10
+            assert res.food_eaten_by[0] == 0
+    assert eaten >= 8
+
+
+def test_eaten_food_disappears_for_everyone():
+    start = np.array([[-0.2, 0.0, 0.2], [-0.2, 0.05, 0.2]])
+    food = Food(np.zeros(1), np.array([[-0.1, 0.02, 0.22]]))
+    res = run("sapphire_devil", n=2, seconds=10, food=food, initial_position=start,
+              initial_yaw=[0.0, 0.0])
+    assert np.isfinite(res.food_eaten_time[0]) and res.food_eaten_by[0] in (0, 1)
+
+
+def test_moving_food_is_followed():
+    times = np.array([0.0, 10.0])
+    pos = np.array([[[0.2, 0.0, 0.05]], [[-0.2, 0.1, -0.05]]])
+    res = run("sapphire_devil", n=1, seconds=10, food=Food(times, pos),
+              initial_position=[[0.0, 0.0, 0.05]], initial_yaw=[0.0])
+    assert np.isfinite(res.food_eaten_time[0])
+
+
+def test_rotated_offset_tank_contains_fish():
+    ang = 0.7
+    m = np.eye(4)
+    m[:3, :3] = [[math.cos(ang), -math.sin(ang), 0], [math.sin(ang), math.cos(ang), 0], [0, 0, 1]]
+    m[:3, 3] = [3.0, -2.0, 1.0]
+    tank = Tank(m, np.array([0.6, 0.3, 0.3]))
+    res = run(n=8, seconds=60, tank=tank)
+    assert np.all(np.abs(tank.to_local(res.position)) <= tank.size / 2)
+
+
+def test_tank_from_box_handles_scale_and_mirror():
+    m = np.diag([2.0, -0.5, 1.5, 1.0])
+    m[:3, 3] = [1, 2, 3]
+    t = Tank.from_box(m, [-1, -1, -1], [1, 1, 1])
+    assert np.allclose(t.size, [4.0, 1.0, 3.0]) and np.allclose(t.matrix[:3, 3], [1, 2, 3])
+    assert np.linalg.det(t.matrix[:3, :3]) > 0
+    with pytest.raises(ParamError, match="zero or negative size"):
+        Tank.from_box(np.diag([1.0, 0.0, 1.0, 1.0]), [-1, -1, -1], [1, 1, 1])
+    shear = np.eye(4)
+    shear[0, 1] = 0.5
+    with pytest.raises(ParamError, match="sheared"):
+        Tank.from_box(shear, [-1, -1, -1], [1, 1, 1])
+
+
+def test_bad_inputs_are_clear_errors():
+    with pytest.raises(ParamError, match="outside the tank"):
+        run(n=1, initial_position=[[5.0, 0, 0]])
+    with pytest.raises(ParamError, match="larger than the tank"):
+        run(load_preset("p4").replace("fin", body_length=1.0), n=1)
+    with pytest.raises(ParamError, match="shorter than the simulation step"):
+        run(load_preset("p4").replace("selection", decision_interval=0.005), n=1)
+    with pytest.raises(ParamError, match="n_frames"):
+        SimConfig(tank=TANK, n_frames=0)
+    with pytest.raises(ParamError, match="fps"):
+        SimConfig(tank=TANK, fps=0.0)
+
+
+def test_npz_contract(tmp_path):
+    out = tmp_path / "s.npz"
+    from lifefish_addon.cli import main
+    assert main(["simulate", "--preset", "p2", "--fish", "4", "--seconds", "3", "--fps", "24",
+                 "--seed", "7", "--out", str(out)]) == 0
+    d = np.load(out)
+    T, N = 73, 4
+    assert d["time"].shape == (T,) and d["position"].shape == (T, N, 3)
+    assert d["quaternion"].shape == (T, N, 4)
+    for k in ("speed", "module", "mode", "fin_angle"):
+        assert d[k].shape == (T, N), k
+    assert d["tank_matrix"].shape == (4, 4) and d["tank_size"].shape == (3,)
+    assert d["body_length"].shape == (N,)
+    assert '"P2"' in str(d["params"])
+    assert set(np.unique(d["module"])) <= {0, 1, 2, 3}
+    assert np.allclose(np.linalg.norm(d["quaternion"], axis=2), 1.0)
+
+
+def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
+    from lifefish_addon.cli import main
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"accelerate": {"force": -1}}')
+    for argv in (["simulate", "--preset", str(bad), "--out", "x.npz"],
+                 ["simulate", "--fish", "0", "--out", "x.npz"],
+                 ["simulate", "--tank", "1,2", "--out", "x.npz"],
+                 ["simulate", "--bogus"]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("lifefish: error:") and "\n" not in err
+
+
+@settings(max_examples=25, deadline=None)
+@given(force=st.floats(0.0005, 0.02), a_phi=st.floats(0, 89), a_theta=st.floats(0, 89),
+       radius=st.floats(0.005, 0.5), max_speed=st.floats(0.01, 1.0),
+       max_w=st.floats(0.1, 20), interval=st.floats(0.02, 2.0), seed=st.integers(0, 999))
+def test_property_valid_params_stay_physical(force, a_phi, a_theta, radius, max_speed,
+                                             max_w, interval, seed):
+    fp = FishParams.from_dict({
+        "accelerate": {"force": force, "a_phi": a_phi, "a_theta": a_theta,
+                       "body_radius": radius},
+        "actuator": {"max_speed": max_speed, "max_angular_speed": max_w},
+        "selection": {"decision_interval": interval}})
+    res = run(fp, n=3, seconds=8, seed=seed)
+    assert np.all(np.isfinite(res.position)) and np.all(np.isfinite(res.quaternion))
+    assert np.all(res.speed >= 0) and np.all(res.speed <= max_speed + 1e-12)
+    assert np.all(res.angular_speed <= max_w + 1e-9)
+    assert np.allclose(np.linalg.norm(res.quaternion, axis=2), 1.0)
+    assert np.all(np.abs(TANK.to_local(res.position)) <= TANK.size / 2)
