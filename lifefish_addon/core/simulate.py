@@ -19,6 +19,8 @@ from . import rng
 from .params import FishParams, ParamError
 
 DEG = math.pi / 180.0
+HALF_PI = math.pi / 2.0
+MAX_OFF = 89.0 * DEG  # theta and phi stay within 90 +- 89 degrees
 ACCELERATE, GLIDE, CRUISE, BRAKE = range(4)
 FREE, TARGET = range(2)
 _VARIETY_COUNTER = 1 << 40  # counters reserved for per-fish variety factors
@@ -200,11 +202,6 @@ def _stack(fish: list[FishParams], keys: np.ndarray) -> dict[str, np.ndarray]:
     return a
 
 
-def _forward(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
-    cp = np.cos(pitch)
-    return np.stack([cp * np.cos(yaw), cp * np.sin(yaw), np.sin(pitch)], axis=-1)
-
-
 def body_quaternion(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray | float = 0.0
                     ) -> np.ndarray:
     """w, x, y, z of Rz(yaw) * Ry(-pitch) * Rx(roll); continuous in unwrapped yaw."""
@@ -311,9 +308,20 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     view = P["view_range"]
     memory = P["memory_time"]
     max_steer = P["max_steer"] * DEG
+    a_theta, a_phi = P["a_theta"] * DEG, P["a_phi"] * DEG
     lead = P["steer_lead"]
     half_len = P["body_length"] / 2.0
     rows = np.arange(n)
+    posture_bias = P["posture_bias"]  # deg per deg: the same factor in radians
+    force = P["force"]
+    inv_mass = 1.0 / P["mass"]
+    inv_inertia = 1.0 / inertia
+    max_speed = P["max_speed"]
+    max_w = np.maximum(P["max_angular_speed"], 1e-300)
+    # Drag factor per module (accelerate, glide, cruise, brake), times dt: eqs. 12-16.
+    zero = np.zeros(n)
+    bv_table = np.stack([zero, drag_v, zero, P["b_v"] * drag_v], axis=1) * dt
+    bw_table = np.stack([zero, drag_w, drag_w, P["b_w"] * drag_w], axis=1) * dt
     normals = np.concatenate([R.T, -R.T])  # (6, 3) outward wall normals, world
 
     # ---- output buffers and sampling plan -------------------------------------------
@@ -332,25 +340,30 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     bounds = np.searchsorted(s_step, np.arange(total_steps + 1), side="left")
     report_every = max(1, total_steps // 100)
 
-    fwd = _forward(yaw, pitch)
+    view_col = view[:, None]
+    inv_view = 1.0 / np.maximum(view, 1e-9)[:, None]
+    # A wall is a target when it is within range and in view ahead (heading toward it).
+    facing_min = np.maximum(np.where(see_all, -1.0, cos_half_fov), 0.0)[:, None]
+    lim = half[None, :] - margin[:, None]
+    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+    fwd = np.stack([cp * cy, cp * sy, sp], axis=1)
+    local = (pos - centre) @ R
     for step in range(total_steps):
         t = step * dt
 
         # -- layer 1-2: vision and sensory memory -------------------------------------
-        local = (pos - centre) @ R
-        dist = np.concatenate([half - local, half + local], axis=1)  # (n, 6)
-        facing = fwd @ normals.T  # cos(angle) between forward and each outward normal
-        # A wall is a target when it is in view and the fish is heading toward it.
-        seen = ((dist < view[:, None]) & (facing > 0.0)
-                & (see_all[:, None] | (facing > cos_half_fov[:, None])))
+        dist = np.concatenate([half - local, half + local], axis=1)  # (n, 6) to each wall
+        ft = fwd @ R
+        facing = np.concatenate([ft, -ft], axis=1)  # cos(forward, outward wall normal)
+        seen = (dist < view_col) & (facing > facing_min)
         any_wall = seen.any(axis=1)
         if any_wall.any():
-            weight = np.where(seen, 1.0 - dist / np.maximum(view[:, None], 1e-9), 0.0)
-            push = -(weight @ normals) * 2.0
-            into = np.where(seen, np.maximum(facing, 0.0), 0.0) @ normals
-            desired = fwd - into + push
-            wall_dir[any_wall] = desired[any_wall]
-            wall_until[any_wall] = t + memory[any_wall]
+            # Steer along the wall (drop the outward part of forward) and push inward,
+            # harder the closer the wall.
+            w = seen * (facing + 2.0 * (1.0 - dist * inv_view))
+            desired = fwd - w @ normals
+            wall_dir = np.where(any_wall[:, None], desired, wall_dir)
+            wall_until = np.where(any_wall, t + memory, wall_until)
         food_active = np.zeros(n, dtype=bool)
         if m_food and alive.any():
             fpos = food.at(t)
@@ -364,7 +377,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
                     eaten_time[j] = t
                 alive &= ~eat.any(axis=0)
             cosang = np.einsum("nmk,nk->nm", rel, fwd) / np.maximum(fd, 1e-12)
-            vis = (alive[None, :] & (fd < view[:, None])
+            vis = (alive[None, :] & (fd < view_col)
                    & (see_all[:, None] | (cosang > cos_half_fov[:, None])))
             sees_food = vis.any(axis=1)
             nearest = np.argmin(np.where(vis, fd, np.inf), axis=1)
@@ -374,8 +387,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
             target_dir = np.where(food_active[:, None], fpos[food_idx] - head, wall_dir)
         else:
             target_dir = wall_dir
-        wall_active = wall_until > t
-        mode = (wall_active | food_active).astype(np.int64)
+        mode = ((wall_until > t) | food_active).astype(np.int64)
 
         # -- layer 3, stage 1: Markov selection on the decision interval ---------------
         due = next_decision == step
@@ -388,8 +400,8 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
             np.add.at(counts, (mode[idx], module[idx], new), 1)
             module[idx] = new
             # -- stage 2: the module's random draws, held until the next selection ----
-            r_theta[idx] = P["a_theta"][idx] * rng.symmetric(kd, cd, 1)
-            r_phi[idx] = P["a_phi"][idx] * rng.symmetric(kd, cd, 2)
+            r_theta[idx] = a_theta[idx] * rng.symmetric(kd, cd, 1)
+            r_phi[idx] = a_phi[idx] * rng.symmetric(kd, cd, 2)
             decision_count[idx] += 1
             next_decision[idx] += interval_steps[idx]
 
@@ -397,44 +409,42 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         acc = module == ACCELERATE
         if acc.any():
             # Posture control bias (balance sense) and target aiming shift theta/phi.
-            theta_off = r_theta + P["posture_bias"] * (pitch / DEG)
-            phi_off = r_phi.copy()
+            theta_off = r_theta + posture_bias * pitch
+            phi_off = r_phi
             tgt = acc & (mode == TARGET)
             if tgt.any():
-                d = target_dir[tgt]
-                fw = fwd[tgt]
-                left = np.stack([-np.sin(yaw[tgt]), np.cos(yaw[tgt]), np.zeros(tgt.sum())], 1)
-                upb = np.cross(fw, left)
-                df, dl, du = (d * fw).sum(1), (d * left).sum(1), (d * upb).sum(1)
-                e_yaw = np.arctan2(dl, df) - w_yaw[tgt] * lead[tgt]
-                e_pitch = np.arctan2(du, np.hypot(df, dl)) - w_pitch[tgt] * lead[tgt]
-                ms = max_steer[tgt]
-                phi_off[tgt] += np.clip(e_yaw, -ms, ms) / DEG
-                theta_off[tgt] -= np.clip(e_pitch, -ms, ms) / DEG
-            theta = (90.0 + np.clip(theta_off, -89.0, 89.0)) * DEG  # eq. 3
-            phi = (90.0 + np.clip(phi_off, -89.0, 89.0)) * DEG  # eq. 4
-            F = P["force"]
-            fx = F * np.sin(theta) * np.cos(phi)  # eq. 5, paper x: right
-            fy = F * np.cos(theta)  # eq. 6, paper y: up
-            fz = F * np.sin(theta) * np.sin(phi)  # eq. 7, paper z: forward
+                dx, dy, dz = target_dir[:, 0], target_dir[:, 1], target_dir[:, 2]
+                h = dx * cy + dy * sy
+                d_fwd = cp * h + sp * dz
+                d_left = dy * cy - dx * sy
+                d_up = cp * dz - sp * h
+                e_yaw = np.arctan2(d_left, d_fwd) - w_yaw * lead
+                e_pitch = np.arctan2(d_up, np.hypot(d_fwd, d_left)) - w_pitch * lead
+                phi_off = phi_off + tgt * np.minimum(np.maximum(e_yaw, -max_steer), max_steer)
+                theta_off = theta_off - tgt * np.minimum(np.maximum(e_pitch, -max_steer),
+                                                         max_steer)
+            theta = HALF_PI + np.minimum(np.maximum(theta_off, -MAX_OFF), MAX_OFF)  # eq. 3
+            phi = HALF_PI + np.minimum(np.maximum(phi_off, -MAX_OFF), MAX_OFF)  # eq. 4
+            st = np.sin(theta)
+            fx = force * st * np.cos(phi)  # eq. 5, paper x: right
+            fy = force * np.cos(theta)  # eq. 6, paper y: up
+            fz = force * st * np.sin(phi)  # eq. 7, paper z: forward
             # eq. 8: thrust along the body axis; eq. 9: -y pitches, x yaws (to the right).
-            speed = np.where(acc, speed + fz / P["mass"] * dt, speed)  # eq. 10
-            w_pitch = np.where(acc, w_pitch + fy / inertia * dt, w_pitch)  # eq. 11
-            w_yaw = np.where(acc, w_yaw - fx / inertia * dt, w_yaw)
+            speed = speed + acc * (fz * inv_mass * dt)  # eq. 10
+            w_pitch = w_pitch + acc * (fy * inv_inertia * dt)  # eq. 11
+            w_yaw = w_yaw - acc * (fx * inv_inertia * dt)
         # Glide, cruise and brake: drag D = C_D rho u^2 S / 2 (eqs. 12-16).
-        bv = np.where(module == GLIDE, 1.0, np.where(module == BRAKE, P["b_v"], 0.0))
-        bw = np.where(acc, 0.0, np.where(module == BRAKE, P["b_w"], 1.0))
-        wmag2 = w_pitch * w_pitch + w_yaw * w_yaw
+        bv = bv_table[rows, module]
+        bw = bw_table[rows, module]
         # Coefficients are >= 0 by validation, so only the bound D dt <= 1 is needed.
-        speed = speed * (1.0 - np.minimum(bv * drag_v * speed * speed * dt, 1.0))
-        wdecay = 1.0 - np.minimum(bw * drag_w * wmag2 * dt, 1.0)
+        speed = speed * (1.0 - np.minimum(bv * speed * speed, 1.0))
+        wdecay = 1.0 - np.minimum(bw * (w_pitch * w_pitch + w_yaw * w_yaw), 1.0)
         w_pitch = w_pitch * wdecay
         w_yaw = w_yaw * wdecay
         # Physical constraints: maximum speed and angular speed.
-        speed = np.minimum(np.maximum(speed, 0.0), P["max_speed"])
-        wmag = np.sqrt(w_pitch * w_pitch + w_yaw * w_yaw)
-        scale = np.where(wmag > P["max_angular_speed"],
-                         P["max_angular_speed"] / np.maximum(wmag, 1e-300), 1.0)
+        speed = np.minimum(np.maximum(speed, 0.0), max_speed)
+        wmag = np.hypot(w_pitch, w_yaw)
+        scale = max_w / np.maximum(wmag, max_w)
         w_pitch = w_pitch * scale
         w_yaw = w_yaw * scale
 
@@ -442,18 +452,18 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         prev = (pos, yaw, pitch, speed, fin_phase)
         yaw = yaw + w_yaw * dt
         new_pitch = pitch + w_pitch * dt
-        hit = np.abs(new_pitch) > max_pitch
-        w_pitch = np.where(hit, 0.0, w_pitch)
+        w_pitch = np.where(np.abs(new_pitch) > max_pitch, 0.0, w_pitch)
         pitch = np.minimum(np.maximum(new_pitch, -max_pitch), max_pitch)
-        fwd = _forward(yaw, pitch)
+        cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
+        fwd = np.stack([cp * cy, cp * sy, sp], axis=1)
         pos = pos + fwd * (speed * dt)[:, None]
         # Hard containment: the soft avoidance failed, keep the fish inside.
         local = (pos - centre) @ R
-        lim = half[None, :] - margin[:, None]
         outside = np.any(np.abs(local) > lim, axis=1)
         if outside.any():
             contained += outside
-            pos = np.where(outside[:, None], centre + np.clip(local, -lim, lim) @ R.T, pos)
+            local = np.minimum(np.maximum(local, -lim), lim)
+            pos = np.where(outside[:, None], centre + local @ R.T, pos)
         fin_phase = fin_phase + k_fin * speed * dt
 
         # -- sample the output instants that fall in [t, t + dt] -----------------------
