@@ -33,7 +33,7 @@ BONES = SPINE + PECTORALS
 
 # Fish body plan (metres, +X = head). Shifted to the centre of mass later.
 SNOUT_X, PED_X, TAIL_X = 0.030, -0.025, -0.040
-BODY_H, PED_H, BODY_W, PED_W = 0.0125, 0.0035, 0.0055, 0.0013
+BODY_H, PED_H, BODY_W, PED_W = 0.0135, 0.0035, 0.0055, 0.0013
 JOINTS = (SNOUT_X, 0.012, -0.002, -0.014, -0.024, TAIL_X)
 RINGS, RING_VERTS = 22, 16
 
@@ -69,7 +69,8 @@ def box_bmesh(dims, center=(0.0, 0.0, 0.0), bm=None):
 def principled(name, color, **inputs):
     """Principled BSDF material; inputs are socket names with spaces as _."""
     mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
+    if mat.node_tree is None:  # bpy < 5.0
+        mat.use_nodes = True
     bsdf = mat.node_tree.nodes["Principled BSDF"]
     bsdf.inputs["Base Color"].default_value = (*color, 1.0)
     for key, value in inputs.items():
@@ -134,30 +135,37 @@ def tank_bounds():
 def build_tank(coll):
     """Tank (logical water volume), glass walls, water and a stand."""
     glass = shadow_transparent(
-        principled("Glass", (0.93, 1.0, 0.97), Roughness=0.0, IOR=1.5,
-                   Transmission_Weight=1.0))
+        principled("Glass", (0.93, 1.0, 0.97), Roughness=0.0, IOR=1.5, Transmission_Weight=1.0)
+    )
     water = shadow_transparent(
-        principled("Water", (0.78, 0.92, 0.95), Roughness=0.02, IOR=1.33,
-                   Transmission_Weight=1.0))
+        principled("Water", (0.78, 0.92, 0.95), Roughness=0.02, IOR=1.33, Transmission_Weight=1.0)
+    )
     tank = mesh_object("Tank", box_bmesh(TANK_DIMS), coll, [glass])
     tank.location = TANK_CENTER
     tank.display_type = "WIRE"
     tank.hide_render = True
     build_glass(coll, glass)
     w_dims = (TANK_DIMS[0] - 0.002, TANK_DIMS[1] - 0.002, WATER_LEVEL)
-    mesh_object("Water", box_bmesh(w_dims, (0, 0, WATER_LEVEL / 2)), coll,
-                [water])
+    mesh_object("Water", box_bmesh(w_dims, (0, 0, WATER_LEVEL / 2)), coll, [water])
     dark = principled("BlackTrim", (0.02, 0.02, 0.022), Roughness=0.35)
     outer = Vector(TANK_DIMS) + Vector((2, 2, 0)) * (GLASS_T + 0.002)
-    stand = box_bmesh((outer.x + 0.02, outer.y + 0.02, 0.3),
-                      (0, 0, -0.15 - GLASS_T))
+    stand = box_bmesh((outer.x + 0.02, outer.y + 0.02, 0.3), (0, 0, -0.15 - GLASS_T))
     for dy in (-1, 1):
-        box_bmesh((outer.x + 0.004, 0.012, 0.012),
-                  (0, dy * outer.y / 2, TANK_DIMS[2] + 0.004), stand)
+        box_bmesh(
+            (outer.x + 0.004, 0.012, 0.012), (0, dy * outer.y / 2, TANK_DIMS[2] + 0.004), stand
+        )
     for dx in (-1, 1):
-        box_bmesh((0.012, outer.y + 0.004, 0.012),
-                  (dx * outer.x / 2, 0, TANK_DIMS[2] + 0.004), stand)
+        box_bmesh(
+            (0.012, outer.y + 0.004, 0.012), (dx * outer.x / 2, 0, TANK_DIMS[2] + 0.004), stand
+        )
     mesh_object("Stand", stand, coll, [dark])
+    back = principled("Backdrop", (0.01, 0.04, 0.09), Roughness=0.8)
+    mesh_object(
+        "Backdrop",
+        box_bmesh((outer.x, 0.002, TANK_DIMS[2]), (0, outer.y / 2 + 0.003, TANK_CENTER[2])),
+        coll,
+        [back],
+    )
     return tank
 
 
@@ -178,12 +186,12 @@ def build_glass(coll, mat):
 
 def build_sand(coll):
     """Gently displaced sand floor filling the tank bottom."""
-    mat = bump_noise(principled("Sand", (0.76, 0.66, 0.47), Roughness=0.9),
-                     300.0, 0.3)
+    mat = bump_noise(principled("Sand", (0.36, 0.29, 0.19), Roughness=0.9), 300.0, 0.3)
     bm = bmesh.new()
     sx, sy = TANK_DIMS[0] / 2 - 0.0005, TANK_DIMS[1] / 2 - 0.0005
-    bmesh.ops.create_grid(bm, x_segments=60, y_segments=30, size=1.0,
-                          matrix=Matrix.Diagonal((sx, sy, 1.0, 1.0)))
+    bmesh.ops.create_grid(
+        bm, x_segments=60, y_segments=30, size=1.0, matrix=Matrix.Diagonal((sx, sy, 1.0, 1.0))
+    )
     for v in bm.verts:
         n = noise.noise(Vector((v.co.x * 9, v.co.y * 9, 0.5)))
         v.co.z = SAND_Z + 0.003 * n - 0.002 * (v.co.y / sy)
@@ -200,8 +208,7 @@ def rock_bmesh(radius, squash, rng):
     for v in bm.verts:
         n = noise.noise(v.co / radius * 0.9 + off)
         v.co *= 1.0 + 0.28 * n
-        v.co = Vector((v.co.x * squash[0], v.co.y * squash[1],
-                       v.co.z * squash[2]))
+        v.co = Vector((v.co.x * squash[0], v.co.y * squash[1], v.co.z * squash[2]))
     low = min(v.co.z for v in bm.verts)
     for v in bm.verts:
         v.co.z -= low
@@ -210,17 +217,17 @@ def rock_bmesh(radius, squash, rng):
 
 def build_rocks(decor, obstacles, rng):
     """A few rocks on the sand, linked into Decor and Obstacles."""
-    mat = bump_noise(principled("Rock", (0.33, 0.31, 0.29), Roughness=0.8),
-                     60.0, 0.4)
-    specs = [((-0.31, 0.11), 0.055, (1.3, 1.0, 0.8)),
-             ((-0.22, 0.14), 0.032, (1.1, 0.9, 0.9)),
-             ((0.29, 0.12), 0.05, (1.2, 0.9, 1.0)),
-             ((0.06, 0.15), 0.03, (1.4, 0.8, 0.6)),
-             ((-0.05, -0.12), 0.02, (1.2, 1.0, 0.6))]
+    mat = bump_noise(principled("Rock", (0.12, 0.11, 0.1), Roughness=0.8), 60.0, 0.4)
+    specs = [
+        ((-0.31, 0.11), 0.055, (1.3, 1.0, 0.8)),
+        ((-0.22, 0.14), 0.032, (1.1, 0.9, 0.9)),
+        ((0.29, 0.12), 0.05, (1.2, 0.9, 1.0)),
+        ((0.06, 0.15), 0.03, (1.4, 0.8, 0.6)),
+        ((-0.05, -0.12), 0.02, (1.2, 1.0, 0.6)),
+    ]
     rocks = []
     for i, ((x, y), r, squash) in enumerate(specs, 1):
-        obj = mesh_object(f"Rock.{i:03d}", rock_bmesh(r, squash, rng), decor,
-                          [mat])
+        obj = mesh_object(f"Rock.{i:03d}", rock_bmesh(r, squash, rng), decor, [mat])
         obj.location = (x, y, SAND_Z - 0.004)
         obj.rotation_euler.z = rng.uniform(0, math.tau)
         obstacles.objects.link(obj)
@@ -230,8 +237,7 @@ def build_rocks(decor, obstacles, rng):
 
 def build_food(coll):
     """Three small brownish pellets floating in the upper half."""
-    mat = bump_noise(principled("FoodPellet", (0.36, 0.2, 0.08),
-                                Roughness=0.7), 800.0, 0.5)
+    mat = bump_noise(principled("FoodPellet", (0.36, 0.2, 0.08), Roughness=0.7), 800.0, 0.5)
     spots = [(-0.18, -0.05, 0.40), (0.06, 0.08, 0.36), (0.24, -0.10, 0.31)]
     pellets = []
     for i, loc in enumerate(spots, 1):
@@ -248,7 +254,7 @@ def build_food(coll):
 # ------------------------------------------------------------------ fish
 def profile(u):
     """Half height, half width and centre z of the body at u (0=ped, 1=snout)."""
-    shape = (u ** 0.8 * (1 - u) ** 0.55) / 0.5337
+    shape = (u**0.8 * (1 - u) ** 0.55) / 0.5337
     hh = PED_H * (1 - u) ** 2 + (BODY_H - PED_H * 0.17) * shape
     hw = PED_W * (1 - u) ** 2 + (BODY_W - PED_W * 0.17) * shape
     return hh, hw, 0.0012 * math.sin(math.pi * u) - 0.0008 * u
@@ -322,8 +328,7 @@ def build_body(fb):
         ring = []
         for k in range(RING_VERTS):
             a = math.tau * k / RING_VERTS
-            ring.append(fb.vert((body_x(u), hw * math.cos(a),
-                                 zc + hh * math.sin(a))))
+            ring.append(fb.vert((body_x(u), hw * math.cos(a), zc + hh * math.sin(a))))
         rings.append(ring)
     for a, b in itertools.pairwise(rings):
         for k in range(RING_VERTS):
@@ -350,8 +355,7 @@ def build_fins(fb):
             v = j / 4 - 1
             trail_x = PED_X + (TAIL_X - PED_X) * (0.62 + 0.38 * abs(v) ** 1.3)
             rx, rz = PED_X + 0.001, PED_H * 0.95 * v
-            row.append((rx + (trail_x - rx) * w, 0.0,
-                        rz + (0.0115 * v - rz) * w))
+            row.append((rx + (trail_x - rx) * w, 0.0, rz + (0.0115 * v - rz) * w))
         rows.append(row)
     fb.grid(rows, 1)
     median_fin(fb, 0.80, 0.10, 1, 0.0025, 0.006, 0.007)
@@ -367,8 +371,8 @@ def median_fin(fb, u0, u1, sign, h0, h1, sweep):
         s = j / 9
         u = u0 + (u1 - u0) * s
         x, z = body_x(u), top_z(u, sign)
-        h = h0 + (h1 - h0) * s ** 1.3
-        back = sweep * (0.3 + 0.7 * s ** 2)
+        h = h0 + (h1 - h0) * s**1.3
+        back = sweep * (0.3 + 0.7 * s**2)
         for r, f in enumerate((0.0, 0.5, 1.0)):
             rows[r].append((x - back * f, 0.0, z + sign * h * f))
     fb.grid(rows, 0)
@@ -378,14 +382,18 @@ def pectoral_fin(fb, side, bone):
     """Small fan-shaped pectoral fin on one flank."""
     base = pectoral_base(side)
     rows = [[], [], []]
-    for j in range(6):
-        phi = math.radians(-55 + 60 * j / 5)
-        root = base + Vector((0.0, 0.0, 0.0008 * (j - 2.5)))
+    for j in range(7):
+        phi = math.radians(-60 + 75 * j / 6)
+        root = base + Vector((0.0, 0.0, 0.0005 * (j - 3)))
         for r, f in enumerate((0.0, 0.5, 1.0)):
-            rad = 0.0095 * f * (1 - 0.25 * abs(j - 2.5) / 2.5)
-            rows[r].append((root[0] - rad * math.cos(phi),
-                            root[1] + side * rad * 0.45,
-                            root[2] + rad * math.sin(phi)))
+            rad = 0.009 * f * (1 - 0.35 * (abs(j - 3) / 3) ** 2)
+            rows[r].append(
+                (
+                    root[0] - rad * math.cos(phi),
+                    root[1] + side * rad * 0.45,
+                    root[2] + rad * math.sin(phi),
+                )
+            )
     fb.grid(rows, 2, {bone: 1.0})
 
 
@@ -403,8 +411,7 @@ def build_eyes(fb):
     for side in (1, -1):
         centre = (body_x(u), side * hw * 0.72, zc + hh * 0.3)
         mat = Matrix.Translation(centre) @ Matrix.Diagonal((1, 0.6, 1, 1))
-        res = bmesh.ops.create_icosphere(fb.bm, subdivisions=2, radius=0.0027,
-                                         matrix=mat)
+        res = bmesh.ops.create_icosphere(fb.bm, subdivisions=2, radius=0.0027, matrix=mat)
         for v in res["verts"]:
             v[fb.deform][0] = 1.0
             for f in v.link_faces:
@@ -413,12 +420,10 @@ def build_eyes(fb):
 
 def fish_materials():
     """Body (blue to yellow tail), tail fin, clear fin and eye materials."""
-    body = principled("SapphireBlue", (0.0, 0.12, 1.0), Metallic=0.35,
-                      Roughness=0.28)
+    body = principled("SapphireBlue", (0.0, 0.1, 0.9), Metallic=0.2, Roughness=0.3)
     tail_gradient(body, (1.0, 0.75, 0.02), 0.2, 0.3)
     tail = principled("TailYellow", (1.0, 0.72, 0.02), Roughness=0.45)
-    clear = principled("ClearFin", (0.35, 0.5, 1.0), Roughness=0.4,
-                       Alpha=0.45)
+    clear = principled("ClearFin", (0.1, 0.3, 1.0), Roughness=0.4, Alpha=0.55)
     if hasattr(clear, "surface_render_method"):
         clear.surface_render_method = "BLENDED"
     eye = principled("FishEye", (0.005, 0.005, 0.01), Roughness=0.1)
@@ -520,9 +525,11 @@ def build_school(coll, rng):
 # ---------------------------------------------------------- scene setup
 def build_lights_camera(coll):
     """Top area light, key/fill lights and the front camera."""
-    specs = [("TopLight", (0, 0, 0.85), (0, 0, 0), 90.0, (0.9, 0.45)),
-             ("KeyLight", (-0.6, -1.0, 0.9), (0.9, 0, -0.55), 70.0, (0.6, 0.6)),
-             ("FillLight", (0.9, -0.9, 0.4), (1.3, 0, 0.8), 25.0, (0.5, 0.5))]
+    specs = [
+        ("TopLight", (0, 0, 0.85), (0, 0, 0), 30.0, (0.9, 0.45)),
+        ("KeyLight", (-0.6, -1.0, 0.9), (0.9, 0, -0.55), 20.0, (0.6, 0.6)),
+        ("FillLight", (0.9, -0.9, 0.4), (1.3, 0, 0.8), 6.0, (0.5, 0.5)),
+    ]
     for name, loc, rot, power, (sx, sy) in specs:
         light = bpy.data.lights.new(name, "AREA")
         light.energy, light.shape = power, "RECTANGLE"
@@ -533,8 +540,8 @@ def build_lights_camera(coll):
     cam = bpy.data.cameras.new("Camera")
     cam.lens = 50.0
     cam_obj = bpy.data.objects.new("Camera", cam)
-    cam_obj.location = (0.0, -1.68, 0.42)
-    cam_obj.rotation_euler = (math.radians(83.5), 0.0, 0.0)
+    cam_obj.location = (0.0, -1.68, 0.5)
+    cam_obj.rotation_euler = (math.radians(81.0), 0.0, 0.0)
     coll.objects.link(cam_obj)
     bpy.context.scene.camera = cam_obj
     return cam_obj
@@ -543,10 +550,11 @@ def build_lights_camera(coll):
 def setup_world(scene):
     """Soft blue-grey world background."""
     world = bpy.data.worlds.new("World")
-    world.use_nodes = True
+    if world.node_tree is None:  # bpy < 5.0
+        world.use_nodes = True
     bg = world.node_tree.nodes["Background"]
     bg.inputs["Color"].default_value = (0.42, 0.5, 0.6, 1.0)
-    bg.inputs["Strength"].default_value = 0.7
+    bg.inputs["Strength"].default_value = 0.45
     world.color = (0.42, 0.5, 0.6)
     scene.world = world
 
@@ -592,8 +600,7 @@ def configure_lifefish(scene):
             if obj.type == "ARMATURE":
                 obj.lifefish.enabled = True
                 obj.lifefish.fin_bone = "caudal_fin"
-    except (ImportError, AttributeError, KeyError, TypeError, ValueError,
-            RuntimeError) as exc:  # the add-on is developed in parallel
+    except Exception as exc:  # noqa: BLE001 - add-on may be mid-development
         print(f"LifeFish configuration skipped: {exc!r}")
         return False
     return True
@@ -617,6 +624,7 @@ def build(out_path: str) -> None:
     configure_lifefish(scene)
     out_path = os.path.abspath(out_path)
     os.makedirs(os.path.dirname(out_path), exist_ok=True)
+    bpy.context.preferences.filepaths.save_version = 0  # no .blend1
     bpy.ops.wm.save_as_mainfile(filepath=out_path, compress=True)
 
 

@@ -8,8 +8,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from lifefish_addon.core.params import (
-    MAX_PRESET_BYTES, Accelerate, FishParams, ParamError, list_presets, load_preset,
-    param_table, parse_preset, save_preset,
+    MAX_PRESET_BYTES,
+    Accelerate,
+    FishParams,
+    ParamError,
+    list_presets,
+    load_preset,
+    param_table,
+    parse_preset,
+    save_preset,
 )
 
 
