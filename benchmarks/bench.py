@@ -1,0 +1,229 @@
+"""LifeFish benchmark: simulation throughput and bake cost, each case in a fresh process.
+
+    python benchmarks/bench.py                 # everything (bake cases need bpy)
+    python benchmarks/bench.py --sim-only      # simulator only, no bpy needed
+    python benchmarks/bench.py --markdown out/bench.md
+
+Peak memory is the case process's maximum resident set size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+SIM_CASES = [(1, 60), (10, 60), (100, 60), (1000, 60), (5000, 10)]
+BAKE_CASES = [(10, 60), (100, 60), (1000, 60), (5000, 10)]
+FPS = 24
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def case_sim(n: int, seconds: float) -> dict:
+    """Simulate n fish for seconds; fish-steps per second at the default step."""
+    import numpy as np
+
+    from lifefish_addon.core.params import load_preset
+    from lifefish_addon.core.simulate import SimConfig, Tank, simulate
+
+    tank = Tank(np.eye(4), np.array([0.9, 0.45, 0.45]) * max(1.0, (n / 100) ** (1 / 3)))
+    cfg = SimConfig(tank=tank, fps=FPS, n_frames=int(seconds * FPS) + 1)
+    fp = load_preset("sapphire_devil")
+    t0 = time.perf_counter()
+    simulate([fp] * n, cfg)
+    el = time.perf_counter() - t0
+    steps = round(seconds / cfg.dt) + 1
+    return {"case": "sim", "fish": n, "seconds": seconds, "time_s": el,
+            "fish_steps_per_s": n * steps / el, "us_per_fish_step": el / (n * steps) * 1e6,
+            "peak_mb": _peak_mb()}
+
+
+def _school(n: int, seconds: float):
+    """An empty scene with a tank and n armature fish (one fin bone each)."""
+    import bpy
+    import numpy as np
+
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    scene = bpy.context.scene
+    scale = max(1.0, (n / 100) ** (1 / 3))
+    size = np.array([0.9, 0.45, 0.45]) * scale
+    bpy.ops.mesh.primitive_cube_add(size=1.0)
+    tank = bpy.context.active_object
+    tank.name = "Tank"
+    tank.scale = size
+    arm = bpy.data.armatures.new("FishRig")
+    holder = bpy.data.objects.new("RigHolder", arm)
+    scene.collection.objects.link(holder)
+    bpy.context.view_layer.objects.active = holder
+    bpy.ops.object.mode_set(mode="EDIT")
+    b = arm.edit_bones.new("caudal_fin")
+    b.head, b.tail = (-0.02, 0, 0), (-0.035, 0, 0)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    rng = np.random.default_rng(0)
+    fish = []
+    for i in range(n):
+        o = bpy.data.objects.new(f"Fish.{i:04d}", arm)
+        scene.collection.objects.link(o)
+        o.location = rng.uniform(-0.35, 0.35, 3) * size
+        o.lifefish.enabled = True
+        o.lifefish.seed = i
+        fish.append(o)
+    bpy.data.objects.remove(holder)
+    bpy.context.view_layer.update()  # builds the pose of the new armature objects
+    scene.lifefish.tank = tank
+    scene.frame_start, scene.frame_end = 1, int(seconds * FPS) + 1
+    scene.render.fps, scene.render.fps_base = FPS, 1.0
+    return scene, fish
+
+
+def case_bake(n: int, seconds: float, reference: bool) -> dict:
+    """Bake n fish: simulate / map / write split, plus the reference writers."""
+    import bpy
+    import numpy as np
+
+    import lifefish_addon
+    from lifefish_addon.blender import bake, keys
+
+    lifefish_addon.register()
+    scene, fish = _school(n, seconds)
+    t0 = time.perf_counter()
+    p = bake.plan(scene, fish)
+    t1 = time.perf_counter()
+    res = bake.simulate_plan(p)
+    t2 = time.perf_counter()
+    chans = [bake.channels_for(j, res, i, p.unit_scale) for i, j in enumerate(p.jobs)]
+    t3 = time.perf_counter()
+    bake.write(p, chans)
+    t4 = time.perf_counter()
+    n_keys = sum(len(c) for c in chans) * len(p.frames)
+    out = {"case": "bake", "fish": n, "seconds": seconds, "keys": n_keys,
+           "plan_s": t1 - t0, "simulate_s": t2 - t1, "map_s": t3 - t2, "write_s": t4 - t3,
+           "total_s": t4 - t0, "peak_mb": _peak_mb()}
+    if reference:
+        frames = p.frames
+        # Raw bulk writes of the same arrays on fresh objects: the floor for any bake.
+        raw_objs = [bpy.data.objects.new(f"Raw.{i}", o.data) for i, o in enumerate(fish)]
+        for o in raw_objs:
+            scene.collection.objects.link(o)
+        t5 = time.perf_counter()
+        for o, c in zip(raw_objs, chans):
+            o.animation_data_create()
+            o.animation_data.action = bpy.data.actions.new(o.name)
+            fcs = keys.channelbag_fcurves(o, create=True)
+            for (path, index), vals in c.items():
+                fc = fcs.new(path, index=index)
+                fc.keyframe_points.add(len(frames))
+                co = np.empty(2 * len(frames), dtype=np.float32)
+                co[0::2], co[1::2] = frames, vals
+                fc.keyframe_points.foreach_set("co", co)
+                fc.update()
+        out["raw_foreach_set_s"] = time.perf_counter() - t5
+        # keyframe_insert on a subset of the same keys, scaled per key (it is linear).
+        sub = max(1, n // 20)
+        ki_objs = [bpy.data.objects.new(f"KI.{i}", o.data) for i, o in enumerate(fish[:sub])]
+        for o in ki_objs:
+            scene.collection.objects.link(o)
+            o.rotation_mode = "QUATERNION"
+        bpy.context.view_layer.update()
+        t6 = time.perf_counter()
+        ki_keys = 0
+        for o, c in zip(ki_objs, chans[:sub]):
+            for (path, index), vals in c.items():
+                if path.startswith("pose.bones"):
+                    owner, prop = o.pose.bones[path.split('"')[1]], path.rsplit(".", 1)[1]
+                else:
+                    owner, prop = o, path
+                for f, v in zip(frames, vals):
+                    getattr(owner, prop)[index] = v
+                    owner.keyframe_insert(prop, index=index, frame=f)
+                ki_keys += len(frames)
+        ki = time.perf_counter() - t6
+        out["keyframe_insert_s"] = ki * n_keys / ki_keys
+        out["keyframe_insert_measured_keys"] = ki_keys
+        out["speedup_vs_keyframe_insert"] = out["keyframe_insert_s"] / out["total_s"]
+        out["bake_over_raw"] = out["total_s"] / out["raw_foreach_set_s"]
+    return out
+
+
+def _run_case(args: list[str]) -> dict:
+    proc = subprocess.run([sys.executable, __file__, "--case", *args], capture_output=True,
+                          text=True)
+    if proc.returncode != 0:
+        return {"case": args[0], "error": proc.stderr.strip().splitlines()[-1:]}
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def markdown(rows: list[dict]) -> str:
+    """The README table."""
+    try:
+        import bpy
+        bpy_v = bpy.app.version_string
+    except ImportError:
+        bpy_v = "not installed"
+    lines = [f"Machine: {platform.processor() or platform.machine()}, "
+             f"{__import__('os').cpu_count()} cores, Python {platform.python_version()}, "
+             f"bpy {bpy_v}; {FPS} fps output, default 1/60 s simulation step.", "",
+             "| simulation | fish | seconds | time (s) | fish-steps/s | us/fish-step | peak MB |",
+             "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        if r.get("case") == "sim" and "error" not in r:
+            lines.append(f"| sim | {r['fish']} | {r['seconds']:g} | {r['time_s']:.2f} | "
+                         f"{r['fish_steps_per_s']:.3g} | {r['us_per_fish_step']:.3g} | "
+                         f"{r['peak_mb']:.0f} |")
+    lines += ["", "| bake | fish | seconds | keys | simulate | map | write | total (s) | "
+              "raw foreach_set (s) | keyframe_insert (s) | speed-up | total/raw | peak MB |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        if r.get("case") == "bake" and "error" not in r:
+            ref = (f"{r['raw_foreach_set_s']:.2f} | {r['keyframe_insert_s']:.1f} | "
+                   f"{r['speedup_vs_keyframe_insert']:.0f}x | {r['bake_over_raw']:.2f} |"
+                   if "raw_foreach_set_s" in r else "- | - | - | - |")
+            lines.append(f"| bake | {r['fish']} | {r['seconds']:g} | {r['keys']:,} | "
+                         f"{r['simulate_s']:.2f} | {r['map_s']:.2f} | {r['write_s']:.2f} | "
+                         f"{r['total_s']:.2f} | {ref} {r['peak_mb']:.0f} |")
+    for r in rows:
+        if "error" in r:
+            lines.append(f"\n{r['case']} failed: {r['error']}")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", nargs="+", help=argparse.SUPPRESS)
+    ap.add_argument("--sim-only", action="store_true", help="skip the bake cases")
+    ap.add_argument("--markdown", help="also write the table to this file")
+    args = ap.parse_args()
+    if args.case:
+        kind, n, secs = args.case[0], int(args.case[1]), float(args.case[2])
+        r = case_sim(n, secs) if kind == "sim" else case_bake(n, secs, n <= 100)
+        print(json.dumps(r))
+        return 0
+    rows = []
+    for n, s in SIM_CASES:
+        rows.append(_run_case(["sim", str(n), str(s)]))
+        print(json.dumps(rows[-1]), flush=True)
+    if not args.sim_only:
+        for n, s in BAKE_CASES:
+            rows.append(_run_case(["bake", str(n), str(s)]))
+            print(json.dumps(rows[-1]), flush=True)
+    table = markdown(rows)
+    print(table)
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(table)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

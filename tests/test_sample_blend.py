@@ -1,0 +1,203 @@
+"""Tests for the sample aquarium builder (run with a bpy-enabled Python)."""
+
+import importlib.util
+import itertools
+import math
+import os
+
+import pytest
+
+# Only the bpy environments can run this module; the numpy-only core run skips it.
+bpy = pytest.importorskip("bpy", reason="needs the bpy module (Blender as a Python module)")
+Vector = pytest.importorskip("mathutils").Vector
+
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BUILDER = os.path.join(REPO_ROOT, "sample_blend", "build_aquarium.py")
+
+BONES = (
+    "head",
+    "spine.001",
+    "spine.002",
+    "spine.003",
+    "caudal_fin",
+    "pectoral_fin.L",
+    "pectoral_fin.R",
+)
+TANK_LO = Vector((-0.45, -0.225, 0.0))
+TANK_HI = Vector((0.45, 0.225, 0.45))
+
+
+@pytest.fixture(scope="module")
+def blend_path(tmp_path_factory):
+    """Build the scene into a temp file and open the saved result."""
+    spec = importlib.util.spec_from_file_location("build_aquarium", BUILDER)
+    builder = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(builder)
+    out = tmp_path_factory.mktemp("aquarium") / "aquarium.blend"
+    builder.build(str(out))
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    return out
+
+
+def school_armatures():
+    """Armature objects of the School collection."""
+    objs = bpy.data.collections["School"].objects
+    return [o for o in objs if o.type == "ARMATURE"]
+
+
+def evaluated_coords(obj):
+    """Vertex positions of obj's evaluated (deformed) mesh."""
+    bpy.context.view_layer.update()
+    ev = obj.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    mesh = ev.to_mesh()
+    coords = [v.co.copy() for v in mesh.vertices]
+    ev.to_mesh_clear()
+    return coords
+
+
+def inside_tank(p, margin=0.0):
+    """True when world point p lies inside the tank, margin from walls."""
+    return all(
+        lo + margin <= c <= hi - margin for c, lo, hi in zip(p, TANK_LO, TANK_HI, strict=True)
+    )
+
+
+def test_file_written_small(blend_path):
+    """The saved .blend exists and stays well below 3 MB."""
+    assert blend_path.is_file()
+    assert os.path.getsize(blend_path) < 3 * 1024 * 1024
+
+
+def test_tank_volume(blend_path):
+    """Tank is an unrotated, unscaled 0.9 x 0.45 x 0.45 box on z=0."""
+    tank = bpy.data.objects["Tank"]
+    assert tank.type == "MESH"
+    for got, want in zip(tank.dimensions, (0.9, 0.45, 0.45), strict=True):
+        assert got == pytest.approx(want, abs=1e-6)
+    assert tuple(tank.location) == pytest.approx((0.0, 0.0, 0.225), abs=1e-6)
+    assert tuple(tank.rotation_euler) == pytest.approx((0, 0, 0))
+    assert tuple(tank.scale) == pytest.approx((1, 1, 1))
+    assert tank.active_material is not None
+    water = bpy.data.objects["Water"]
+    assert water.active_material.name == "Water"
+    assert "Glass" in bpy.data.objects
+
+
+def test_school_inside_tank(blend_path):
+    """12 rigged fish, spaced apart and fully inside the tank."""
+    fish = school_armatures()
+    assert len(fish) == 12
+    assert "SapphireDevil" in {f.name for f in fish}
+    for arm in fish:
+        assert set(BONES) <= set(arm.data.bones.keys())
+        assert inside_tank(arm.matrix_world.translation, margin=0.06)
+        assert abs(arm.rotation_euler.x) < 1e-9
+        assert abs(arm.rotation_euler.y) < 1e-9
+        body = bpy.data.objects[arm.name + ".Body"]
+        assert body.parent is arm
+        assert body.modifiers["Armature"].object is arm
+        for corner in body.bound_box:
+            assert inside_tank(body.matrix_world @ Vector(corner))
+        assert {pb.rotation_mode for pb in arm.pose.bones} == {"XYZ"}
+    centres = [f.matrix_world.translation for f in fish]
+    for i, a in enumerate(centres):
+        for b in centres[i + 1 :]:
+            assert (a - b).length > 0.1
+
+
+def test_copies_share_mesh(blend_path):
+    """Body copies share one mesh; the fish stays low-poly."""
+    bodies = [bpy.data.objects[a.name + ".Body"] for a in school_armatures()]
+    assert len({b.data.name for b in bodies}) == 1
+    assert len(bodies[0].data.vertices) < 3000
+
+
+def test_bone_chain_orientation(blend_path):
+    """Spine bones form a connected head-to-tail chain with Z up."""
+    bones = bpy.data.objects["SapphireDevil"].data.bones
+    chain = ["head", "spine.001", "spine.002", "spine.003", "caudal_fin"]
+    for parent, child in itertools.pairwise(chain):
+        assert bones[child].parent.name == parent
+        assert bones[child].use_connect
+    assert bones["head"].head_local.x > bones["caudal_fin"].tail_local.x
+    for name in BONES:
+        z_axis = bones[name].matrix_local.col[2].xyz
+        assert z_axis.z > 0.95, name
+    for name in chain:
+        assert abs(bones[name].matrix_local.col[1].x + 1) < 1e-6
+
+
+def test_caudal_fin_swings_tail(blend_path):
+    """Rotating caudal_fin about local Z moves tail verts, not the head."""
+    arm = bpy.data.objects["SapphireDevil"]
+    body = bpy.data.objects["SapphireDevil.Body"]
+    rest = evaluated_coords(body)
+    xs = [c.x for c in rest]
+    pb = arm.pose.bones["caudal_fin"]
+    pb.rotation_euler = (0.0, 0.0, 0.5)
+    try:
+        posed = evaluated_coords(body)
+    finally:
+        pb.rotation_euler = (0.0, 0.0, 0.0)
+    moved = [(a - b).length for a, b in zip(rest, posed, strict=True)]
+    tail = [m for m, x in zip(moved, xs, strict=True) if x < min(xs) + 0.008]
+    head = [m for m, x in zip(moved, xs, strict=True) if x > max(xs) - 0.02]
+    assert max(tail) > 0.005
+    assert sum(tail) / len(tail) > 0.002
+    assert max(head) < 0.001
+    sideways = [
+        abs(a.y - b.y) for a, b, x in zip(rest, posed, xs, strict=True) if x < min(xs) + 0.008
+    ]
+    assert max(sideways) > 0.004
+
+
+def test_spine_bends_progressively(blend_path):
+    """Bending spine.002 moves the tail more than the mid body."""
+    arm = bpy.data.objects["SapphireDevil"]
+    body = bpy.data.objects["SapphireDevil.Body"]
+    rest = evaluated_coords(body)
+    pb = arm.pose.bones["spine.002"]
+    pb.rotation_euler = (0.0, 0.0, 0.3)
+    try:
+        posed = evaluated_coords(body)
+    finally:
+        pb.rotation_euler = (0.0, 0.0, 0.0)
+
+    def mean_move(lo, hi):
+        sel = [(a - b).length for a, b in zip(rest, posed, strict=True) if lo <= a.x < hi]
+        return sum(sel) / len(sel)
+
+    xs = [c.x for c in rest]
+    assert mean_move(min(xs), min(xs) + 0.01) > mean_move(-0.01, 0.0) > 0.0
+    assert mean_move(max(xs) - 0.01, max(xs) + 1) < 1e-6
+
+
+def test_food_and_obstacles(blend_path):
+    """Three food pellets in the upper half; rocks in Decor and Obstacles."""
+    food = bpy.data.collections["Food"].objects
+    assert len(food) == 3
+    for pellet in food:
+        assert inside_tank(pellet.location)
+        assert pellet.location.z > 0.225
+    rocks = bpy.data.collections["Obstacles"].objects
+    assert len(rocks) >= 3
+    decor = bpy.data.collections["Decor"].objects
+    assert all(r.name in decor for r in rocks)
+    assert "Sand" in decor
+
+
+def test_scene_settings(blend_path):
+    """Front camera, render size and frame range."""
+    scene = bpy.context.scene
+    assert scene.camera.name == "Camera"
+    forward = scene.camera.matrix_world.to_3x3() @ Vector((0, 0, -1))
+    assert forward.y > 0.9
+    assert scene.camera.location.y < -0.225
+    assert scene.camera.location.z > 0.225
+    assert (scene.render.resolution_x, scene.render.resolution_y) == (640, 360)
+    assert (scene.frame_start, scene.frame_end) == (1, 240)
+    assert scene.render.fps == 24
+    assert scene.cycles.samples == 16
+    assert any(o.type == "LIGHT" for o in scene.objects)
+    assert scene.world is not None
+    assert math.isclose(scene.render.fps_base, 1.0)
