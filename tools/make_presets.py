@@ -1,27 +1,109 @@
-import json, sys
-sys.path.insert(0,'/work/main')
-from lifefish_addon.core.params import FishParams, save_preset
-def mk(name, desc, **groups):
-    d = FishParams().to_dict(); d['actuator']['max_speed']=0.2; d['senses']['view_range']=0.15; d['name']=name; d['description']=desc
-    for g, kv in groups.items(): d[g].update(kv)
+"""Writes presets/*.json: the paper's P1-P4, the Sapphire devil and species presets.
+
+Run with any Python that has numpy: ``python tools/make_presets.py``.
+"""
+
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from lifefish_addon.core.params import FishParams, save_preset  # noqa: E402
+
+
+def mk(name: str, desc: str, **groups) -> FishParams:
+    """A preset from the defaults, tank-sized for a ~6.5 cm fish, with group overrides."""
+    d = FishParams().to_dict()
+    d["actuator"]["max_speed"] = 0.2
+    d["senses"]["view_range"] = 0.15
+    d["name"], d["description"] = name, desc
+    for g, kv in groups.items():
+        d[g].update(kv)
     return FishParams.from_dict(d)
-calm_free = [[0.15,0.35,0.50,0.00],[0.20,0.30,0.50,0.00],[0.15,0.35,0.50,0.00],[0.20,0.30,0.50,0.00]]
-calm_tgt  = [[0.70,0.05,0.10,0.15],[0.70,0.05,0.10,0.15],[0.70,0.05,0.10,0.15],[0.70,0.05,0.10,0.15]]
-burst_free= [[0.30,0.35,0.15,0.20],[0.30,0.35,0.15,0.20],[0.30,0.30,0.20,0.20],[0.45,0.30,0.10,0.15]]
-burst_tgt = [[0.65,0.05,0.10,0.20],[0.65,0.05,0.10,0.20],[0.65,0.05,0.10,0.20],[0.70,0.05,0.10,0.15]]
-calm = dict(selection=dict(free_matrix=calm_free, target_matrix=calm_tgt), brake=dict(b_v=2.0, b_w=2.0))
-burst = dict(selection=dict(free_matrix=burst_free, target_matrix=burst_tgt), brake=dict(b_v=12.0, b_w=4.0))
-P = {
- 'p1': mk('P1', 'Paper pattern 1: no sudden speed changes, no complex turns; turns only at the walls and shuttles across the tank.',
-          selection=calm['selection'], brake=calm['brake'], accelerate=dict(force=0.0012, a_theta=3.0, a_phi=1.0)),
- 'p2': mk('P2', 'Paper pattern 2: no sudden speed changes, but complex turns: changes direction often, not only at walls.',
-          selection=calm['selection'], brake=calm['brake'], accelerate=dict(force=0.0012, a_theta=10.0, a_phi=60.0, body_radius=0.025)),
- 'p3': mk('P3', 'Paper pattern 3: sudden accelerations and stops, no complex turns.',
-          selection=burst['selection'], brake=burst['brake'], accelerate=dict(force=0.004, a_theta=3.0, a_phi=1.0)),
- 'p4': mk('P4', 'Paper pattern 4: sudden accelerations and stops with complex turns; rated most life-like.',
-          selection=burst['selection'], brake=burst['brake'], accelerate=dict(force=0.004, a_theta=10.0, a_phi=40.0)),
+
+
+# Rows/columns: accelerate, glide, cruise, brake.
+CALM_FREE = [[0.15, 0.35, 0.50, 0.00], [0.20, 0.30, 0.50, 0.00],
+             [0.15, 0.35, 0.50, 0.00], [0.20, 0.30, 0.50, 0.00]]
+CALM_TARGET = [[0.70, 0.05, 0.10, 0.15]] * 4
+BURST_FREE = [[0.30, 0.35, 0.15, 0.20], [0.30, 0.35, 0.15, 0.20],
+              [0.30, 0.30, 0.20, 0.20], [0.45, 0.30, 0.10, 0.15]]
+BURST_TARGET = [[0.65, 0.05, 0.10, 0.20], [0.65, 0.05, 0.10, 0.20],
+                [0.65, 0.05, 0.10, 0.20], [0.70, 0.05, 0.10, 0.15]]
+CALM = {"selection": {"free_matrix": CALM_FREE, "target_matrix": CALM_TARGET},
+        "brake": {"b_v": 2.0, "b_w": 2.0}}
+BURST = {"selection": {"free_matrix": BURST_FREE, "target_matrix": BURST_TARGET},
+         "brake": {"b_v": 12.0, "b_w": 4.0}}
+STRAIGHT, CALM_TURNS = {"a_theta": 3.0, "a_phi": 1.0}, {"a_theta": 10.0, "a_phi": 60.0}
+BODY = {"spine_amplitude": 12.0, "wave_lag": 0.7, "turn_bend": 4.0, "head_yaw": 0.3,
+        "bank": 4.0, "pectoral_amplitude": 30.0, "pectoral_frequency": 3.0,
+        "pectoral_flare": 40.0}
+VIDELER = "Speeds after Videler, Fish Swimming (1993)"
+
+PRESETS = {
+    "p1": mk("P1", "Paper pattern 1: no sudden speed changes, no complex turns; turns "
+             "only at the walls and shuttles across the tank.",
+             **CALM, accelerate={"force": 0.0012, **STRAIGHT}),
+    "p2": mk("P2", "Paper pattern 2: no sudden speed changes, but complex turns: changes "
+             "direction often, not only at walls.",
+             **CALM, accelerate={"force": 0.0012, **CALM_TURNS, "body_radius": 0.025}),
+    "p3": mk("P3", "Paper pattern 3: sudden accelerations and stops, no complex turns.",
+             **BURST, accelerate={"force": 0.004, **STRAIGHT}),
+    "p4": mk("P4", "Paper pattern 4: sudden accelerations and stops with complex turns; "
+             "rated most life-like.",
+             **BURST, accelerate={"force": 0.004, "a_theta": 10.0, "a_phi": 40.0}),
+    "sapphire_devil": mk(
+        "Sapphire Devil", "Chrysiptera cyanea, about 6.5 cm: moves like P4 (bursts, stops "
+        "and varied turns) with small individual differences, a bending body and "
+        "pectoral fins. Territorial damselfish: no schooling.",
+        **BURST, accelerate={"force": 0.004, "a_theta": 10.0, "a_phi": 40.0},
+        individual={"variety": 0.15}, body=BODY),
+    "neon_tetra": mk(
+        "Neon Tetra", "Paracheirodon innesi, about 3 cm total length (FishBase: 2.2 cm "
+        "standard length). A tight school: separation, alignment and attraction on. "
+        f"Cruising 1-3 body lengths/s, bursts near 10 BL/s, small characins. {VIDELER}.",
+        **BURST, accelerate={"force": 0.0004, "mass": 0.0005, "a_theta": 8.0, "a_phi": 30.0},
+        actuator={"max_speed": 0.25, "max_angular_speed": 8.0},
+        fin={"body_length": 0.03, "stride": 0.6},
+        senses={"view_range": 0.08, "eat_distance": 0.008},
+        schooling={"separation": 1.0, "alignment": 1.0, "attraction": 0.8,
+                   "neighbour_range": 0.25, "min_distance": 0.6},
+        body={**BODY, "spine_amplitude": 10.0, "pectoral_amplitude": 25.0,
+              "pectoral_frequency": 5.0},
+        individual={"variety": 0.1}),
+    "angelfish": mk(
+        "Angelfish", "Pterophyllum scalare, body about 10 cm long (FishBase: 7.5 cm "
+        "standard length, deep body and long fins). Slow and stately: cruises near "
+        f"1 BL/s, steers with its pectoral fins, loose groups. {VIDELER} for median and "
+        "paired-fin swimmers.",
+        **CALM, accelerate={"force": 0.01, "mass": 0.03, "a_theta": 6.0, "a_phi": 25.0,
+                            "body_radius": 0.12},
+        glide={"area_v": 0.2}, actuator={"max_speed": 0.2, "max_angular_speed": 3.0},
+        fin={"body_length": 0.10, "stride": 0.5, "fin_max_angle": 15.0},
+        senses={"view_range": 0.2, "eat_distance": 0.02},
+        schooling={"separation": 0.6, "alignment": 0.2, "attraction": 0.2,
+                   "neighbour_range": 0.3, "min_distance": 0.8},
+        body={**BODY, "spine_amplitude": 6.0, "pectoral_amplitude": 35.0,
+              "pectoral_frequency": 2.0},
+        individual={"variety": 0.1}),
+    "goldfish": mk(
+        "Goldfish", "Carassius auratus, about 12 cm (a common aquarium size; FishBase "
+        "gives up to 48 cm for wild fish). Cruises 1-2 BL/s with gentle bursts; loose "
+        f"shoaling. {VIDELER} for cyprinids.",
+        selection=BURST["selection"], brake={"b_v": 6.0, "b_w": 3.0},
+        accelerate={"force": 0.02, "mass": 0.04, "a_theta": 8.0, "a_phi": 30.0,
+                    "body_radius": 0.12},
+        actuator={"max_speed": 0.3, "max_angular_speed": 4.0},
+        fin={"body_length": 0.12, "stride": 0.6, "fin_max_angle": 30.0},
+        senses={"view_range": 0.25, "eat_distance": 0.025},
+        schooling={"separation": 0.5, "alignment": 0.2, "attraction": 0.3,
+                   "neighbour_range": 0.35, "min_distance": 0.6},
+        body={**BODY, "spine_amplitude": 14.0, "pectoral_amplitude": 30.0,
+              "pectoral_frequency": 2.5},
+        individual={"variety": 0.15}),
 }
-P['sapphire_devil'] = mk('Sapphire Devil', 'Chrysiptera cyanea, about 6.5 cm: moves like P4 (bursts, stops and varied turns) with small individual differences.',
-          selection=burst['selection'], brake=burst['brake'], accelerate=dict(force=0.004, a_theta=10.0, a_phi=40.0),
-          individual=dict(variety=0.15))
-for k, v in P.items(): save_preset(v, f'/work/main/presets/{k}.json')
+
+if __name__ == "__main__":
+    for key, params in PRESETS.items():
+        print(save_preset(params, ROOT / "presets" / f"{key}.json"))

@@ -93,9 +93,10 @@ def matrix_to_quat(m: np.ndarray) -> np.ndarray:
 def quat_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
     """Flip signs along ``axis`` (time) so consecutive quaternions never jump to -q."""
     q = np.moveaxis(np.array(q, float), axis, 0)
-    for i in range(1, len(q)):
-        flip = np.sum(q[i] * q[i - 1], axis=-1) < 0
-        q[i][flip] *= -1
+    if len(q) > 1:
+        # s_i = s_{i-1} * sign(q_i . q_{i-1}): a running product of the sign changes.
+        step = np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0, -1.0, 1.0)
+        q[1:] *= np.cumprod(step, axis=0)[..., None]
     return np.moveaxis(q, 0, axis)
 
 

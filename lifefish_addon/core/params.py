@@ -175,10 +175,88 @@ class Individual(_Group):
                        "its own factor in [1 - v, 1 + v]")
 
 
+@dataclass(frozen=True)
+class Schooling(_Group):
+    """Beyond the paper: neighbours bias the force direction (off when weights are 0)."""
+
+    separation: float = p(0.0, 0.0, 10.0, "", "Separation",
+                          "Weight of steering away from close neighbours; above 0 it also "
+                          "keeps fish at least Min Distance apart")
+    alignment: float = p(0.0, 0.0, 10.0, "", "Alignment",
+                         "Weight of turning to the neighbours' mean heading")
+    attraction: float = p(0.0, 0.0, 10.0, "", "Attraction",
+                          "Weight of swimming toward the neighbours' centre")
+    neighbour_range: float = p(0.15, 0.0, 10.0, "m", "Neighbour Range",
+                               "How far a fish sees its neighbours (within its field of "
+                               "view)")
+    min_distance: float = p(0.35, 0.0, 5.0, "BL", "Min Distance",
+                            "Smallest distance between two fish centres, in body lengths, "
+                            "held when Separation is above 0")
+
+
+@dataclass(frozen=True)
+class Obstacle(_Group):
+    """Beyond the paper: obstacles are seen like walls and never entered."""
+
+    clearance: float = p(0.3, 0.0, 5.0, "BL", "Clearance",
+                         "Closest a fish centre comes to an obstacle surface, in body "
+                         "lengths")
+
+
+@dataclass(frozen=True)
+class Startle(_Group):
+    """Beyond the paper: flight from a predator with a fast-start burst."""
+
+    distance: float = p(0.0, 0.0, 100.0, "m", "Startle Distance",
+                        "A predator closer than this startles the fish (0 = off)")
+    boost: float = p(3.0, 1.0, 20.0, "x", "Burst Force",
+                     "Force multiplier of the fast-start burst and the flight")
+    speed_boost: float = p(2.0, 1.0, 10.0, "x", "Flight Speed",
+                           "Max speed multiplier while fleeing")
+    calm_time: float = p(2.0, 0.01, 60.0, "s", "Calm Time",
+                         "Time constant of calming down once the predator is out of range")
+
+
+@dataclass(frozen=True)
+class Goal(_Group):
+    """Beyond the paper: a goal point the school drifts toward, loosely."""
+
+    weight: float = p(0.0, 0.0, 1.0, "", "Goal Weight",
+                      "Share of each free-swimming force aimed at the goal (0 = off)")
+    radius: float = p(0.1, 0.0, 100.0, "m", "Goal Radius",
+                      "Within this distance of the goal the fish no longer drift to it")
+
+
+@dataclass(frozen=True)
+class Body(_Group):
+    """Beyond the paper: body bending, banking and pectoral fins (output only)."""
+
+    spine_amplitude: float = p(0.0, 0.0, 45.0, "deg", "Spine Wave",
+                               "Bend of the rearmost spine bone in the travelling wave "
+                               "that drives the tail beat (0 = stiff body)")
+    wave_lag: float = p(0.6, 0.0, 3.14, "rad", "Wave Lag",
+                        "Phase lag of the body wave from one spine bone to the next "
+                        "toward the tail")
+    turn_bend: float = p(4.0, 0.0, 45.0, "deg/(rad/s)", "Turn Bend",
+                         "How much the body curves into a turn per unit yaw rate")
+    head_yaw: float = p(0.3, 0.0, 1.0, "", "Head Counter-Yaw",
+                        "Head yaw against the tail, as a share of the front spine bend")
+    bank: float = p(0.0, 0.0, 30.0, "deg/(rad/s)", "Bank",
+                    "Roll into turns per unit yaw rate (changes the keyed rotation)")
+    pectoral_amplitude: float = p(0.0, 0.0, 90.0, "deg", "Pectoral Beat",
+                                  "Pectoral fin beat while gliding, hovering and braking "
+                                  "(0 = off)")
+    pectoral_frequency: float = p(3.0, 0.0, 20.0, "Hz", "Pectoral Frequency",
+                                  "Pectoral fin beat frequency")
+    pectoral_flare: float = p(40.0, 0.0, 90.0, "deg", "Pectoral Flare",
+                              "Extra spread of the pectoral fins while braking")
+
+
 GROUPS: dict[str, type] = {
     "selection": Selection, "accelerate": Accelerate, "glide": Glide, "brake": Brake,
     "senses": Senses, "posture": Posture, "actuator": Actuator, "fin": Fin,
-    "individual": Individual,
+    "individual": Individual, "schooling": Schooling, "obstacle": Obstacle,
+    "startle": Startle, "goal": Goal, "body": Body,
 }
 
 
@@ -243,6 +321,11 @@ class FishParams:
     actuator: Actuator = field(default_factory=Actuator)
     fin: Fin = field(default_factory=Fin)
     individual: Individual = field(default_factory=Individual)
+    schooling: Schooling = field(default_factory=Schooling)
+    obstacle: Obstacle = field(default_factory=Obstacle)
+    startle: Startle = field(default_factory=Startle)
+    goal: Goal = field(default_factory=Goal)
+    body: Body = field(default_factory=Body)
 
     def __post_init__(self) -> None:
         for attr in ("name", "description"):

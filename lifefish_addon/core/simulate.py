@@ -16,7 +16,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import rng
-from .params import FishParams, ParamError
+from .behaviours import separate, social_direction, unit
+from .params import GROUPS, FishParams, ParamError
 
 DEG = math.pi / 180.0
 HALF_PI = math.pi / 2.0
@@ -83,8 +84,11 @@ class Tank:
 
 
 @dataclass(frozen=True)
-class Food:
-    """Food points, optionally moving: ``positions[k]`` at ``times[k]`` (linear between)."""
+class Points:
+    """Points, optionally moving: ``positions[k]`` at ``times[k]`` (linear between).
+
+    Used for food, predators and goals.
+    """
 
     times: np.ndarray
     positions: np.ndarray
@@ -95,11 +99,11 @@ class Food:
         if pos.ndim == 2:
             pos = pos[None]
         if pos.ndim != 3 or pos.shape[2] != 3 or pos.shape[0] != t.shape[0]:
-            raise ParamError("food: positions must be (K, M, 3) for K times")
+            raise ParamError("points: positions must be (K, M, 3) for K times")
         if not (np.all(np.isfinite(t)) and np.all(np.isfinite(pos))):
-            raise ParamError("food: times and positions must be finite")
+            raise ParamError("points: times and positions must be finite")
         if np.any(np.diff(t) <= 0):
-            raise ParamError("food: times must increase")
+            raise ParamError("points: times must increase")
         object.__setattr__(self, "times", t)
         object.__setattr__(self, "positions", pos)
 
@@ -108,7 +112,7 @@ class Food:
         return self.positions.shape[1]
 
     def at(self, t: float) -> np.ndarray:
-        """Food positions (M, 3) at time t."""
+        """Positions (M, 3) at time t."""
         ts = self.times
         if t <= ts[0] or len(ts) == 1:
             return self.positions[0]
@@ -117,6 +121,57 @@ class Food:
         k = int(np.searchsorted(ts, t, side="right")) - 1
         w = (t - ts[k]) / (ts[k + 1] - ts[k])
         return self.positions[k] * (1 - w) + self.positions[k + 1] * w
+
+
+Food = Points
+
+
+@dataclass(frozen=True)
+class SdfGrid:
+    """Signed distance to obstacles on a regular grid (negative inside an obstacle).
+
+    ``values[i, j, k]`` is the distance at ``origin + (i, j, k) * spacing`` (world metres).
+    Outside the grid the nearest grid value is used.
+    """
+
+    origin: np.ndarray
+    spacing: float
+    values: np.ndarray
+
+    def __post_init__(self) -> None:
+        o = np.asarray(self.origin, dtype=np.float64)
+        v = np.asarray(self.values, dtype=np.float64)
+        if o.shape != (3,) or v.ndim != 3 or min(v.shape) < 2:
+            raise ParamError("obstacles: need an origin (3,) and a 3-D grid at least 2 "
+                             "cells along each axis")
+        if not (math.isfinite(self.spacing) and self.spacing > 0):
+            raise ParamError(f"obstacles: spacing {self.spacing!r} must be positive")
+        if not (np.all(np.isfinite(o)) and np.all(np.isfinite(v))):
+            raise ParamError("obstacles: the distance grid must be finite")
+        object.__setattr__(self, "origin", o)
+        object.__setattr__(self, "values", v)
+        object.__setattr__(self, "grad", np.stack(np.gradient(v, float(self.spacing)), -1))
+
+    def sample(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Trilinear distance (n,) and unit gradient (n, 3) at world points (n, 3)."""
+        v = self.values
+        g = (points - self.origin) / self.spacing
+        hi = np.array(v.shape) - 1
+        g = np.minimum(np.maximum(g, 0.0), hi)
+        i0 = np.minimum(np.floor(g).astype(np.int64), hi - 1)
+        f = g - i0
+        d = np.zeros(len(points))
+        grad = np.zeros((len(points), 3))
+        for corner in range(8):
+            o = [(corner >> a) & 1 for a in range(3)]
+            w = np.ones(len(points))
+            for a in range(3):
+                w = w * (f[:, a] if o[a] else 1.0 - f[:, a])
+            ix = (i0[:, 0] + o[0], i0[:, 1] + o[1], i0[:, 2] + o[2])
+            d += w * v[ix]
+            grad += w[:, None] * self.grad[ix]
+        grad /= np.maximum(np.linalg.norm(grad, axis=1), 1e-12)[:, None]
+        return d, grad
 
 
 @dataclass(frozen=True)
@@ -128,9 +183,17 @@ class SimConfig:
     n_frames: int = 241
     seed: int = 0
     dt: float = 1.0 / 60.0
-    food: Food | None = None
+    food: Points | None = None
+    obstacles: SdfGrid | None = None
+    predator: Points | None = None
+    goal: Points | None = None
 
     def __post_init__(self) -> None:
+        for name, cls in (("food", Points), ("obstacles", SdfGrid), ("predator", Points),
+                          ("goal", Points)):
+            v = getattr(self, name)
+            if v is not None and not isinstance(v, cls):
+                raise ParamError(f"{name}: must be a {cls.__name__} or None")
         if not isinstance(self.tank, Tank):
             raise ParamError("tank: a Tank is required")
         for name, lo, hi in (("fps", 1e-3, 1000.0), ("dt", 1e-4, 0.1)):
@@ -186,10 +249,10 @@ def _stack(fish: list[FishParams], keys: np.ndarray) -> dict[str, np.ndarray]:
     """Per-fish parameter arrays, with each fish's individual variety applied."""
     cols: dict[str, list] = {}
     for fp in fish:
-        for gname in ("selection", "accelerate", "glide", "brake", "senses", "posture",
-                      "actuator", "fin", "individual"):
+        for gname in GROUPS:
             for k, v in vars(getattr(fp, gname)).items():
                 cols.setdefault(k, []).append(v)
+    assert all(len(v) == len(fish) for v in cols.values()), "field names must be unique"
     a = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
     var = a["variety"]
     for slot, name in enumerate(("force", "mass", "max_speed", "max_angular_speed",
@@ -213,6 +276,24 @@ def body_quaternion(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray | float
     y = cy * sp * cr + sy * cp * sr
     z = sy * cp * cr - cy * sp * sr
     return np.stack(np.broadcast_arrays(w, x, y, z), axis=-1)
+
+
+def _aim(direction, share, att, lead, max_steer):
+    """phi and theta shifts toward a world direction, ``share`` (0..1) of the error.
+
+    ``att`` is (cos yaw, sin yaw, cos pitch, sin pitch, yaw rate, pitch rate); the
+    error is reduced by the current turn rate times ``lead`` to damp overshoot.
+    """
+    cy, sy, cp, sp, w_yaw, w_pitch = att
+    dx, dy, dz = direction[:, 0], direction[:, 1], direction[:, 2]
+    h = dx * cy + dy * sy
+    d_fwd = cp * h + sp * dz
+    d_left = dy * cy - dx * sy
+    d_up = cp * dz - sp * h
+    e_yaw = np.arctan2(d_left, d_fwd) - w_yaw * lead
+    e_pitch = np.arctan2(d_up, np.hypot(d_fwd, d_left)) - w_pitch * lead
+    return (share * np.minimum(np.maximum(e_yaw, -max_steer), max_steer),
+            share * np.minimum(np.maximum(e_pitch, -max_steer), max_steer))
 
 
 def _sample_plan(fps: float, n_frames: int, rate: float):
@@ -291,12 +372,16 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     food_until = np.full(n, -np.inf)
     food_idx = np.zeros(n, dtype=np.int64)
     contained = np.zeros(n, dtype=np.int64)
+    separated = np.zeros(n, dtype=np.int64)
     counts = np.zeros((2, 4, 4), dtype=np.int64)
     food = config.food
     m_food = food.count if food is not None else 0
     eaten_time = np.full(m_food, np.nan)
     eaten_by = np.full(m_food, -1, dtype=np.int64)
     alive = np.ones(m_food, dtype=bool)
+    fear = np.zeros(n)
+    burst = np.zeros(n, dtype=bool)
+    obstacles, predator, goal = config.obstacles, config.predator, config.goal
 
     # Derived per-fish constants.
     inertia = P["mass"] * P["body_radius"] ** 2
@@ -323,6 +408,12 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     bv_table = np.stack([zero, drag_v, zero, P["b_v"] * drag_v], axis=1) * dt
     bw_table = np.stack([zero, drag_w, drag_w, P["b_w"] * drag_w], axis=1) * dt
     normals = np.concatenate([R.T, -R.T])  # (6, 3) outward wall normals, world
+    schooling = bool(np.any(P["separation"] + P["alignment"] + P["attraction"] > 0))
+    min_sep = P["min_distance"] * P["body_length"] * (P["separation"] > 0)
+    startle_on = predator is not None and bool(np.any(P["distance"] > 0))
+    calm_decay = np.exp(-dt / P["calm_time"])
+    goal_on = goal is not None and bool(np.any(P["weight"] > 0))
+    obstacle_gap = P["clearance"] * P["body_length"]
 
     # ---- output buffers and sampling plan -------------------------------------------
     rate = 1.0 / dt
@@ -336,6 +427,8 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     out_w = np.empty((T, n))
     out_module = np.empty((T, n), dtype=np.int8)
     out_mode = np.empty((T, n), dtype=np.int8)
+    out_wyaw = np.empty((T, n))
+    out_fear = np.empty((T, n))
     total_steps = int(s_step[-1]) + 1
     bounds = np.searchsorted(s_step, np.arange(total_steps + 1), side="left")
     report_every = max(1, total_steps // 100)
@@ -364,6 +457,15 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
             desired = fwd - w @ normals
             wall_dir = np.where(any_wall[:, None], desired, wall_dir)
             wall_until = np.where(any_wall, t + memory, wall_until)
+        if obstacles is not None:  # seen like walls: steer along, push away
+            od, on = obstacles.sample(pos)
+            into = -(fwd * on).sum(axis=1)
+            seen_o = (od < view) & (into > facing_min[:, 0])
+            if seen_o.any():
+                turn = (into + 2.0 * (1.0 - od * inv_view[:, 0]))[:, None] * on
+                base = np.where(any_wall[:, None], wall_dir, fwd)
+                wall_dir = np.where(seen_o[:, None], base + turn, wall_dir)
+                wall_until = np.where(seen_o, t + memory, wall_until)
         food_active = np.zeros(n, dtype=bool)
         if m_food and alive.any():
             fpos = food.at(t)
@@ -387,7 +489,30 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
             target_dir = np.where(food_active[:, None], fpos[food_idx] - head, wall_dir)
         else:
             target_dir = wall_dir
-        mode = ((wall_until > t) | food_active).astype(np.int64)
+        fleeing = np.zeros(n, dtype=bool)
+        if startle_on:  # startle and flight: a fast-start burst away from the predator
+            away = pos[:, None, :] - predator.at(t)[None, :, :]
+            pd = np.linalg.norm(away, axis=2)
+            k = np.argmin(pd, axis=1)
+            near = pd[rows, k] < P["distance"]
+            onset = near & (fear < 0.5)
+            fear = np.where(near, 1.0, fear * calm_decay)
+            if onset.any():
+                next_decision = np.where(onset, step, next_decision)
+                burst |= onset
+            fleeing = fear > 0.05
+            flee = unit(away[rows, k]) + (wall_until > t)[:, None] * unit(wall_dir)
+            target_dir = np.where(fleeing[:, None], flee, target_dir)
+        mode = ((wall_until > t) | food_active | fleeing).astype(np.int64)
+        bias = None
+        if schooling or goal_on:  # free swimming drifts with the school and the goal
+            bias = np.zeros((n, 3))
+            if schooling:
+                bias += social_direction(pos, fwd, P, cos_half_fov, see_all)
+            if goal_on:
+                to_goal = goal.at(t)[0] - pos
+                far = np.linalg.norm(to_goal, axis=1) > P["radius"]
+                bias += (P["weight"] * far)[:, None] * unit(to_goal)
 
         # -- layer 3, stage 1: Markov selection on the decision interval ---------------
         due = next_decision == step
@@ -397,8 +522,11 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
             u = rng.uniform(kd, cd, 0)
             cum = P["cum"][idx, mode[idx], module[idx]]  # (k, 4)
             new = np.minimum((u[:, None] >= cum[:, :3]).sum(axis=1), 3)
-            np.add.at(counts, (mode[idx], module[idx], new), 1)
+            b = burst[idx]
+            new = np.where(b, ACCELERATE, new)  # a startle forces the burst
+            np.add.at(counts, (mode[idx][~b], module[idx][~b], new[~b]), 1)
             module[idx] = new
+            burst[idx] = False
             # -- stage 2: the module's random draws, held until the next selection ----
             r_theta[idx] = a_theta[idx] * rng.symmetric(kd, cd, 1)
             r_phi[idx] = a_phi[idx] * rng.symmetric(kd, cd, 2)
@@ -412,23 +540,22 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
             theta_off = r_theta + posture_bias * pitch
             phi_off = r_phi
             tgt = acc & (mode == TARGET)
+            att = (cy, sy, cp, sp, w_yaw, w_pitch)
+
             if tgt.any():
-                dx, dy, dz = target_dir[:, 0], target_dir[:, 1], target_dir[:, 2]
-                h = dx * cy + dy * sy
-                d_fwd = cp * h + sp * dz
-                d_left = dy * cy - dx * sy
-                d_up = cp * dz - sp * h
-                e_yaw = np.arctan2(d_left, d_fwd) - w_yaw * lead
-                e_pitch = np.arctan2(d_up, np.hypot(d_fwd, d_left)) - w_pitch * lead
-                phi_off = phi_off + tgt * np.minimum(np.maximum(e_yaw, -max_steer), max_steer)
-                theta_off = theta_off - tgt * np.minimum(np.maximum(e_pitch, -max_steer),
-                                                         max_steer)
+                dphi, dtheta = _aim(target_dir, tgt, att, lead, max_steer)
+                phi_off, theta_off = phi_off + dphi, theta_off - dtheta
+            if bias is not None:
+                share = (acc & ~tgt) * np.minimum(np.linalg.norm(bias, axis=1), 1.0)
+                dphi, dtheta = _aim(bias, share, att, lead, max_steer)
+                phi_off, theta_off = phi_off + dphi, theta_off - dtheta
             theta = HALF_PI + np.minimum(np.maximum(theta_off, -MAX_OFF), MAX_OFF)  # eq. 3
             phi = HALF_PI + np.minimum(np.maximum(phi_off, -MAX_OFF), MAX_OFF)  # eq. 4
             st = np.sin(theta)
-            fx = force * st * np.cos(phi)  # eq. 5, paper x: right
-            fy = force * np.cos(theta)  # eq. 6, paper y: up
-            fz = force * st * np.sin(phi)  # eq. 7, paper z: forward
+            f_now = force * (1.0 + (P["boost"] - 1.0) * fear) if startle_on else force
+            fx = f_now * st * np.cos(phi)  # eq. 5, paper x: right
+            fy = f_now * np.cos(theta)  # eq. 6, paper y: up
+            fz = f_now * st * np.sin(phi)  # eq. 7, paper z: forward
             # eq. 8: thrust along the body axis; eq. 9: -y pitches, x yaws (to the right).
             speed = speed + acc * (fz * inv_mass * dt)  # eq. 10
             w_pitch = w_pitch + acc * (fy * inv_inertia * dt)  # eq. 11
@@ -442,7 +569,8 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         w_pitch = w_pitch * wdecay
         w_yaw = w_yaw * wdecay
         # Physical constraints: maximum speed and angular speed.
-        speed = np.minimum(np.maximum(speed, 0.0), max_speed)
+        cap = max_speed * (1.0 + (P["speed_boost"] - 1.0) * fear) if startle_on else max_speed
+        speed = np.minimum(np.maximum(speed, 0.0), cap)
         wmag = np.hypot(w_pitch, w_yaw)
         scale = max_w / np.maximum(wmag, max_w)
         w_pitch = w_pitch * scale
@@ -457,7 +585,17 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
         fwd = np.stack([cp * cy, cp * sy, sp], axis=1)
         pos = pos + fwd * (speed * dt)[:, None]
-        # Hard containment: the soft avoidance failed, keep the fish inside.
+        # Hard constraints where the soft steering failed: no two fish interpenetrate,
+        # no fish enters an obstacle or leaves the tank. Each use is counted.
+        if schooling and np.any(min_sep > 0):
+            pos, pushed = separate(pos, min_sep)
+            separated += pushed
+        if obstacles is not None:
+            od, on = obstacles.sample(pos)
+            inside = od < obstacle_gap
+            if inside.any():
+                contained += inside
+                pos = pos + (np.maximum(obstacle_gap - od, 0.0) * inside)[:, None] * on
         local = (pos - centre) @ R
         outside = np.any(np.abs(local) > lim, axis=1)
         if outside.any():
@@ -479,11 +617,16 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
             out_w[j0:j1] = np.hypot(w_pitch, w_yaw)
             out_module[j0:j1] = module
             out_mode[j0:j1] = mode
+            out_wyaw[j0:j1] = w_yaw
+            out_fear[j0:j1] = fear
         if progress is not None and step % report_every == 0:
             if progress(step / total_steps) is False:
                 raise SimCancelled("simulation cancelled")
 
-    quat = body_quaternion(out_yaw, out_pitch)
+    from .body import body_pose
+
+    pose = body_pose(out_phase, out_wyaw, out_speed, out_module, float(config.fps), P)
+    quat = body_quaternion(out_yaw, out_pitch, pose["roll"])
     fin_max = np.array([f.fin.fin_max_angle for f in fish]) * DEG
     params = json.dumps({"fish": [f.to_dict() for f in fish],
                          "config": {"fps": config.fps, "n_frames": config.n_frames,
@@ -497,4 +640,6 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         contained_count=contained, transition_counts=counts,
         food_eaten_time=eaten_time, food_eaten_by=eaten_by,
         tank_matrix=tank.matrix.copy(), tank_size=tank.size.copy(),
-        fps=float(config.fps), params=params)
+        fps=float(config.fps), params=params,
+        extra={"yaw_rate": out_wyaw, "fear": out_fear, "separated_count": separated,
+               **pose})

@@ -1,0 +1,139 @@
+"""Behaviours beyond the paper, each measured: schooling, obstacles, startle, goal, body."""
+
+import math
+
+import numpy as np
+
+from lifefish_addon.core.params import load_preset
+from lifefish_addon.core.simulate import Points, SdfGrid, SimConfig, Tank, simulate
+
+TANK = Tank(np.eye(4), np.array([0.9, 0.45, 0.45]))
+
+
+def run(fp, n, seconds, seed=0, fps=24, **kw):
+    cfg_kw = {k: kw.pop(k) for k in ("obstacles", "predator", "goal") if k in kw}
+    cfg = SimConfig(tank=kw.pop("tank", TANK), fps=fps, n_frames=int(seconds * fps) + 1,
+                    seed=seed, **cfg_kw)
+    return simulate([fp] * n, cfg, **kw)
+
+
+def pair_min_distance(position):
+    d = np.linalg.norm(position[:, :, None, :] - position[:, None, :, :], axis=3)
+    n = position.shape[1]
+    d[:, np.arange(n), np.arange(n)] = np.inf
+    return d.min()
+
+
+def test_paper_presets_have_new_behaviours_off():
+    for name in ("p1", "p2", "p3", "p4"):
+        fp = load_preset(name)
+        assert fp.schooling.separation == fp.schooling.alignment == 0
+        assert fp.schooling.attraction == 0
+        assert fp.startle.distance == 0 and fp.goal.weight == 0
+        assert fp.body.spine_amplitude == 0 and fp.body.pectoral_amplitude == 0
+
+
+def test_separation_keeps_fish_apart_and_school_is_tighter():
+    tetra = load_preset("neon_tetra")
+    res = run(tetra, 25, 30)
+    min_d = pair_min_distance(res.position)
+    assert min_d >= 0.5 * tetra.fin.body_length  # enforced 0.6 BL, body width ~0.2 BL
+    loose = tetra.replace("schooling", separation=0.0, alignment=0.0, attraction=0.0)
+    res_loose = run(loose, 25, 30)
+    spread = res.position[-240:].std(axis=1).mean()
+    spread_loose = res_loose.position[-240:].std(axis=1).mean()
+    assert spread < 0.8 * spread_loose
+    # Alignment: headings agree more in the school.
+    def polarisation(r):
+        f = np.stack([np.cos(r.yaw), np.sin(r.yaw)], -1)[-240:]
+        return np.linalg.norm(f.mean(axis=1), axis=-1).mean()
+    assert polarisation(res) > polarisation(res_loose) + 0.1
+
+
+def _sphere_grid(c, radius, lo, hi, h=0.01):
+    axes = [np.arange(lo[i], hi[i] + h, h) for i in range(3)]
+    g = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
+    return SdfGrid(np.array(lo, float), h, np.linalg.norm(g - c, axis=-1) - radius)
+
+
+def test_obstacle_is_never_entered():
+    c, radius = np.array([0.0, 0.0, 0.0]), 0.08
+    grid = _sphere_grid(c, radius, [-0.45, -0.225, -0.225], [0.45, 0.225, 0.225])
+    fp = load_preset("sapphire_devil")
+    res = run(fp, 20, 60, obstacles=grid)
+    d = np.linalg.norm(res.position - c, axis=2) - radius
+    assert d.min() > 0.0  # no sample inside the rock
+    # ... and the fish do swim close to it, so the check is not vacuous.
+    assert d.min() < 0.05
+
+
+def test_startle_flight_then_calm():
+    fp = load_preset("sapphire_devil").replace("startle", distance=0.12, calm_time=1.5)
+    # A predator sweeps through the middle of the tank at t = 10 s, then leaves.
+    times = np.array([0.0, 9.0, 11.0, 12.0, 40.0])
+    path = np.array([[[1.5, 0, 0]], [[0.3, 0, 0]], [[-0.3, 0, 0]], [[-1.5, 0, 0]],
+                     [[-1.5, 0, 0]]])
+    res = run(fp, 30, 30, predator=Points(times, path))
+    fps = 24
+    startled = (res.extra["fear"][9 * fps:12 * fps] > 0.9).any(axis=0)
+    assert startled.sum() >= 5
+    spd = res.speed[:, startled]
+    before = spd[6 * fps:9 * fps].mean()
+    during = spd[int(9.5 * fps):12 * fps].mean()
+    after = spd[20 * fps:].mean()
+    assert during > 1.3 * before
+    assert after < 0.8 * during
+    assert res.extra["fear"][25 * fps:, startled].max() < 0.05  # calmed down
+    ppos = np.array([Points(times, path).at(t)[0] for t in res.time])
+    dist = np.linalg.norm(res.position[:, startled] - ppos[:, None], axis=2)
+    # Fish move away: distance rises during the flight, from its value at the startle.
+    onset = np.argmax(res.extra["fear"][:, startled] > 0.9, axis=0)
+    later = np.minimum(onset + fps // 2, len(res.time) - 1)
+    cols = np.arange(startled.sum())
+    assert np.mean(dist[later, cols] > dist[onset, cols]) > 0.7
+
+
+def test_goal_draws_the_school():
+    fp = load_preset("sapphire_devil").replace("goal", weight=0.6, radius=0.05)
+    goal = np.array([0.25, 0.05, 0.0])
+    res = run(fp, 12, 40, goal=Points(np.zeros(1), goal[None]))
+    d = np.linalg.norm(res.position - goal, axis=2).mean(axis=1)
+    free = run(fp.replace("goal", weight=0.0), 12, 40)
+    d_free = np.linalg.norm(free.position - goal, axis=2).mean(axis=1)
+    assert d[-240:].mean() < 0.7 * d[:24].mean()
+    assert d[-240:].mean() < 0.7 * d_free[-240:].mean()
+    # Intermittency survives: accelerate, glide and brake all still occur.
+    assert set(np.unique(res.module)) == {0, 1, 2, 3}
+
+
+def test_spine_wave_lags_toward_the_tail_and_bends_into_turns():
+    fp = load_preset("sapphire_devil")
+    res = run(fp, 4, 20, fps=120)
+    spine = res.extra["spine_angle"]  # (T, N, 3), front to rear
+    assert spine.shape[2] == 3 and np.abs(spine).max() > math.radians(3)
+
+    def delay(a, b):  # samples by which b lags a (cross-correlation peak)
+        a, b = a - a.mean(), b - b.mean()
+        c = np.correlate(b, a, "full")[len(a) - 1:len(a) + 30]
+        return int(np.argmax(c))
+    for i in range(4):
+        d01 = delay(spine[:, i, 0], spine[:, i, 1])
+        d12 = delay(spine[:, i, 1], spine[:, i, 2])
+        d2f = delay(spine[:, i, 2], res.fin_angle[:, i])
+        assert d01 > 0 and d12 > 0 and d2f > 0, (d01, d12, d2f)
+    # Curving into turns: mean rear bend has the sign of the yaw rate.
+    yr = res.extra["yaw_rate"]
+    turning = np.abs(yr) > 1.0
+    assert np.mean(np.sign(spine[:, :, 2][turning]) == np.sign(yr[turning])) > 0.6
+    # Banking into turns: roll opposes the yaw rate (left turn, left side down).
+    assert np.mean(np.sign(res.extra["roll"][turning]) == -np.sign(yr[turning])) > 0.99
+
+
+def test_pectoral_fins_beat_when_gliding_and_flare_when_braking():
+    fp = load_preset("sapphire_devil")
+    res = run(fp, 6, 30, fps=60)
+    pect = res.extra["pectoral_angle"]
+    braking = res.module == 3
+    cruising = (res.module == 2) & (res.speed > fp.fin.body_length)
+    assert pect[braking].mean() > pect[cruising].mean() + math.radians(10)
+    assert np.std(pect[res.module == 1]) > math.radians(5)
