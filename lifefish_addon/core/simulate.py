@@ -245,15 +245,23 @@ class SimResult:
         np.savez_compressed(path, **self.arrays())
 
 
+def _unique(fish: list[FishParams]) -> tuple[list[FishParams], np.ndarray]:
+    """Distinct parameter sets and, per fish, the index of its set."""
+    index: dict[FishParams, int] = {}
+    which = np.array([index.setdefault(f, len(index)) for f in fish], dtype=np.int64)
+    return list(index), which
+
+
 def _stack(fish: list[FishParams], keys: np.ndarray) -> dict[str, np.ndarray]:
     """Per-fish parameter arrays, with each fish's individual variety applied."""
+    unique, which = _unique(fish)
     cols: dict[str, list] = {}
-    for fp in fish:
+    for fp in unique:
         for gname in GROUPS:
             for k, v in vars(getattr(fp, gname)).items():
                 cols.setdefault(k, []).append(v)
-    assert all(len(v) == len(fish) for v in cols.values()), "field names must be unique"
-    a = {k: np.asarray(v, dtype=np.float64) for k, v in cols.items()}
+    assert all(len(v) == len(unique) for v in cols.values()), "field names must be unique"
+    a = {k: np.asarray(v, dtype=np.float64)[which] for k, v in cols.items()}
     var = a["variety"]
     for slot, name in enumerate(("force", "mass", "max_speed", "max_angular_speed",
                                  "a_phi", "body_length")):
@@ -628,7 +636,9 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     pose = body_pose(out_phase, out_wyaw, out_speed, out_module, float(config.fps), P)
     quat = body_quaternion(out_yaw, out_pitch, pose["roll"])
     fin_max = np.array([f.fin.fin_max_angle for f in fish]) * DEG
-    params = json.dumps({"fish": [f.to_dict() for f in fish],
+    unique, which = _unique(fish)
+    params = json.dumps({"presets": [f.to_dict() for f in unique],
+                         "fish_preset": which.tolist(),
                          "config": {"fps": config.fps, "n_frames": config.n_frames,
                                     "seed": config.seed, "dt": dt,
                                     "fish_seeds": seeds.tolist()}})
