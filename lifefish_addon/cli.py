@@ -60,7 +60,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="output folder")
     r.add_argument("--engines", default="CYCLES,EEVEE", help="comma-separated engines")
     r.add_argument("--frame", type=int, help="frame for the stills")
-    r.add_argument("--clip-frames", type=int, default=48, help="frames in the MP4 clip")
+    r.add_argument("--clip-frames", type=int, default=48,
+                   help="frames in the MP4 clip (0: no clip)")
+    r.add_argument("--resolution", type=int, default=50,
+                   help="render size in percent of the scene's resolution")
     return ap
 
 
@@ -117,8 +120,11 @@ def cmd_bake(args) -> int:
 
 def cmd_render(args) -> int:
     engines = tuple(e.strip().upper() for e in args.engines.split(",") if e.strip())
+    if not 1 <= args.resolution <= 100:
+        raise CliError(f"--resolution {args.resolution}: must be 1..100 percent")
     paths = _need_bpy().render_file(args.blend, args.out, engines=engines,
-                                    still_frame=args.frame, clip_frames=args.clip_frames)
+                                    still_frame=args.frame, clip_frames=args.clip_frames,
+                                    resolution_percentage=args.resolution)
     for p in (paths.values() if isinstance(paths, dict) else paths):
         print(f"wrote {p}")
     return 0
@@ -128,10 +134,24 @@ COMMANDS = {"simulate": cmd_simulate, "analyze": cmd_analyze, "bake": cmd_bake,
             "render": cmd_render}
 
 
+def _bake_error() -> type:
+    """The Blender layer's user-facing error, when bpy is importable."""
+    try:
+        from .blender.cli_bpy import BakeError
+    except ImportError:
+        return CliError
+    return BakeError
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the command line; errors print one line and return 2."""
     try:
         args = _parser().parse_args(argv)
+        if args.command in ("bake", "render"):
+            try:
+                return COMMANDS[args.command](args)
+            except _bake_error() as e:
+                raise CliError(str(e)) from None
         return COMMANDS[args.command](args)
     except (CliError, ParamError) as e:
         print(f"lifefish: error: {e}", file=sys.stderr)

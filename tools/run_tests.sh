@@ -19,6 +19,6 @@ venv .venv-core numpy pytest hypothesis matplotlib ruff
 
 for v in $BPY_VERSIONS; do
   echo "== bpy $v"
-  venv ".venv-bpy${v//./}" "bpy==$v" pytest hypothesis
+  venv ".venv-bpy${v//./}" "bpy==$v" pytest hypothesis matplotlib
   ".venv-bpy${v//./}/bin/python" -m pytest -q "$@"
 done

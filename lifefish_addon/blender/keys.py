@@ -1,0 +1,248 @@
+"""The one F-curve writer: legacy actions (4.2-4.3) and slotted actions (4.4+, 5.0).
+
+The bake owns a fixed set of channels (object location, rotation_quaternion and one
+Euler component of the fin pose bone) and, on them, only the keys inside the baked frame
+range. Writing replaces those keys in bulk (``foreach_set``) and keeps every other key;
+``snapshot``/``restore`` make a multi-object write all or nothing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import bpy
+import numpy as np
+
+LEGACY = bpy.app.version < (4, 4, 0)
+
+# Keyframe attributes read and written in bulk: (name, width, dtype).
+KEY_ATTRS = (("co", 2, np.float32), ("handle_left", 2, np.float32),
+             ("handle_right", 2, np.float32), ("interpolation", 1, np.int32),
+             ("easing", 1, np.int32), ("handle_left_type", 1, np.int32),
+             ("handle_right_type", 1, np.int32), ("type", 1, np.int32),
+             ("back", 1, np.float32), ("amplitude", 1, np.float32),
+             ("period", 1, np.float32), ("select_control_point", 1, bool),
+             ("select_left_handle", 1, bool), ("select_right_handle", 1, bool))
+
+
+def _enum_value(prop: str, item: str) -> int:
+    return bpy.types.Keyframe.bl_rna.properties[prop].enum_items[item].value
+
+
+def channelbag_fcurves(obj, create: bool = False):
+    """The F-curves of the object's assigned action (its slot's channelbag on 4.4+).
+
+    With ``create`` the animation data, action, slot and channelbag are made as needed;
+    otherwise None is returned where any is missing.
+    """
+    ad = obj.animation_data
+    if ad is None:
+        if not create:
+            return None
+        ad = obj.animation_data_create()
+    action = ad.action
+    if action is None:
+        if not create:
+            return None
+        action = bpy.data.actions.new(f"{obj.name}Action")
+        ad.action = action
+    if LEGACY:
+        return action.fcurves
+    from bpy_extras import anim_utils
+
+    slot = ad.action_slot
+    if slot is None:
+        if not create:
+            return None
+        suitable = list(ad.action_suitable_slots)
+        slot = suitable[0] if suitable else action.slots.new(obj.id_type, obj.name)
+        ad.action_slot = slot
+    bag = anim_utils.action_get_channelbag_for_slot(action, slot)
+    if bag is None and create:
+        ensure = getattr(anim_utils, "action_ensure_channelbag_for_slot", None)
+        if ensure is not None:
+            bag = ensure(action, slot)
+        else:
+            layer = action.layers[0] if action.layers else action.layers.new("Layer")
+            strip = layer.strips[0] if layer.strips else layer.strips.new(type="KEYFRAME")
+            bag = strip.channelbag(slot, ensure=True)
+    return None if bag is None else bag.fcurves
+
+
+def find_fcurve(obj, path: str, index: int):
+    """The object's F-curve for (path, index) in its assigned action, or None."""
+    curves = channelbag_fcurves(obj)
+    return None if curves is None else curves.find(path, index=index)
+
+
+def read_keys(fc) -> dict[str, np.ndarray]:
+    """Every keyframe attribute of an F-curve as arrays."""
+    kp = fc.keyframe_points
+    n = len(kp)
+    out = {}
+    for name, width, dtype in KEY_ATTRS:
+        a = np.empty(n * width, dtype=dtype)
+        kp.foreach_get(name, a)
+        out[name] = a.reshape(n, width) if width > 1 else a
+    return out
+
+
+def write_keys(fc, data: dict[str, np.ndarray], update: bool = True) -> None:
+    """Replace all keyframes of an F-curve with ``data`` (as from ``read_keys``)."""
+    kp = fc.keyframe_points
+    kp.clear()
+    n = len(data["co"])
+    if n:
+        kp.add(n)
+        for name, _width, dtype in KEY_ATTRS:
+            kp.foreach_set(name, np.ascontiguousarray(data[name], dtype=dtype).ravel())
+    if update:
+        fc.update()
+
+
+def _new_keys(frames: np.ndarray, values: np.ndarray, template: dict) -> dict:
+    """Key data for new linear keys, other attributes as Blender's defaults."""
+    n = len(frames)
+    co = np.column_stack([frames, values]).astype(np.float32)
+    out = {}
+    for name, width, dtype in KEY_ATTRS:
+        default = template.get(name)
+        out[name] = np.repeat(default[None], n, axis=0) if default is not None else \
+            np.zeros((n, width) if width > 1 else n, dtype=dtype)
+    out["co"] = co
+    out["handle_left"] = co.copy()
+    out["handle_right"] = co.copy()
+    out["interpolation"] = np.full(n, _enum_value("interpolation", "LINEAR"), np.int32)
+    return out
+
+
+def _default_key() -> dict:
+    """Blender's default attributes of a freshly added keyframe."""
+    defaults = {"easing": "AUTO", "handle_left_type": "AUTO_CLAMPED",
+                "handle_right_type": "AUTO_CLAMPED", "type": "KEYFRAME"}
+    out = {name: np.asarray(_enum_value(name, v), np.int32) for name, v in defaults.items()}
+    out.update(back=np.float32(1.70158), amplitude=np.float32(0.8),
+               period=np.float32(4.1), select_control_point=np.bool_(False),
+               select_left_handle=np.bool_(False), select_right_handle=np.bool_(False))
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def _outside(frames: np.ndarray, ranges) -> np.ndarray:
+    keep = np.ones(len(frames), dtype=bool)
+    for lo, hi in ranges:
+        keep &= (frames < lo - 1e-3) | (frames > hi + 1e-3)
+    return keep
+
+
+def write_channel(obj, path: str, index: int, frames: np.ndarray, values: np.ndarray,
+                  replace_ranges=(), group: str | None = None) -> None:
+    """Key ``values`` at ``frames`` (linear), replacing the old keys in those frames.
+
+    Keys of the channel outside ``frames`` and outside every (lo, hi) of
+    ``replace_ranges`` are kept exactly.
+    """
+    frames = np.asarray(frames, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float64)
+    curves = channelbag_fcurves(obj, create=True)
+    fc = curves.find(path, index=index)
+    if fc is None:
+        if LEGACY:
+            fc = curves.new(path, index=index, action_group=group or "")
+        else:
+            fc = curves.new(path, index=index, group_name=group or "")
+        old = None
+    else:
+        old = read_keys(fc)
+    new = _new_keys(frames, values, _default_key())
+    if old is not None and len(old["co"]):
+        keep = _outside(old["co"][:, 0], [(frames.min(), frames.max()), *replace_ranges])
+        merged = {k: np.concatenate([old[k][keep], new[k]]) for k in new}
+        order = np.argsort(merged["co"][:, 0], kind="stable")
+        new = {k: v[order] for k, v in merged.items()}
+    write_keys(fc, new)
+
+
+def remove_range(obj, path: str, index: int, lo: float, hi: float) -> bool:
+    """Delete the channel's keys in [lo, hi]; drop the F-curve if none are left."""
+    curves = channelbag_fcurves(obj)
+    fc = None if curves is None else curves.find(path, index=index)
+    if fc is None:
+        return False
+    old = read_keys(fc)
+    keep = _outside(old["co"][:, 0], [(lo, hi)])
+    if not keep.any():
+        curves.remove(fc)
+    else:
+        write_keys(fc, {k: v[keep] for k, v in old.items()})
+    return True
+
+
+def action_is_empty(obj) -> bool:
+    """True when the object's action has no F-curves at all (any slot)."""
+    ad = obj.animation_data
+    if ad is None or ad.action is None:
+        return True
+    action = ad.action
+    if LEGACY:
+        return len(action.fcurves) == 0
+    for layer in action.layers:
+        for strip in layer.strips:
+            for bag in getattr(strip, "channelbags", ()):
+                if len(bag.fcurves):
+                    return False
+    return True
+
+
+@dataclass
+class Snapshot:
+    """What a write may change on one object, to put back if the bake fails."""
+
+    obj: object
+    had_anim: bool
+    action: object
+    slot_handle: int | None
+    slot_handles: frozenset = frozenset()
+    curves: dict = field(default_factory=dict)
+
+
+def snapshot(obj, channels) -> Snapshot:
+    """Record the given (path, index) channels of the object's current action."""
+    ad = obj.animation_data
+    action = ad.action if ad else None
+    slot = None if (LEGACY or ad is None or ad.action_slot is None) else ad.action_slot.handle
+    handles = frozenset() if (LEGACY or action is None) else \
+        frozenset(s.handle for s in action.slots)
+    snap = Snapshot(obj, ad is not None, action, slot, handles)
+    for path, index in channels:
+        fc = find_fcurve(obj, path, index)
+        snap.curves[(path, index)] = None if fc is None else read_keys(fc)
+    return snap
+
+
+def restore(snap: Snapshot) -> None:
+    """Put a snapshot back: old keys restored, curves/actions/slots made since removed."""
+    obj = snap.obj
+    ad = obj.animation_data
+    if ad is None:
+        return
+    action = ad.action
+    if action is not None and action != snap.action:
+        ad.action = None  # an action the write created
+        if action.users == 0:
+            bpy.data.actions.remove(action)
+        action = None
+    if action is not None:
+        curves = channelbag_fcurves(obj)
+        for (path, index), data in snap.curves.items():
+            fc = None if curves is None else curves.find(path, index=index)
+            if data is None and fc is not None:
+                curves.remove(fc)
+            elif data is not None and fc is not None:
+                write_keys(fc, data, update=False)
+        if not LEGACY and snap.slot_handle is None and ad.action_slot is not None:
+            ad.action_slot = None
+        if not LEGACY:
+            for slot in [s for s in action.slots if s.handle not in snap.slot_handles]:
+                action.slots.remove(slot)
+    if not snap.had_anim:
+        obj.animation_data_clear()

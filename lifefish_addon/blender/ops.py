@@ -1,0 +1,329 @@
+"""Operators: add school, bake, clear bake, and the preset menu's load/add/remove."""
+
+from __future__ import annotations
+
+import math
+import traceback
+
+import numpy as np
+from bpy.props import BoolProperty, IntProperty, StringProperty
+from bpy.types import Operator
+from mathutils import Matrix
+
+from ..core.params import ParamError
+from . import bake, presets
+from .props import set_params
+
+
+def _fish_targets(context) -> list:
+    """The active object and the selected fish, for preset loading."""
+    objs = [o for o in context.selected_objects if o.lifefish.enabled]
+    act = context.active_object
+    if act is not None and act not in objs:
+        objs.insert(0, act)
+    return [o for o in objs if o.type in bake.FISH_TYPES and o.library is None]
+
+
+class _Progress:
+    """window_manager.progress_* plus a status-bar message, both optional headless."""
+
+    def __init__(self, context, title: str):
+        self.wm, self.title = context.window_manager, title
+        self.ws = getattr(context, "workspace", None)
+        if self.wm is not None:
+            self.wm.progress_begin(0, 1000)
+        self(0.0)
+
+    def __call__(self, fraction: float) -> bool:
+        if self.wm is not None:
+            self.wm.progress_update(int(1000 * fraction))
+        if self.ws is not None:
+            self.ws.status_text_set(f"{self.title}: {100 * fraction:.0f}%")
+        return True
+
+    def end(self) -> None:
+        if self.wm is not None:
+            self.wm.progress_end()
+        if self.ws is not None:
+            self.ws.status_text_set(None)
+
+
+class LIFEFISH_OT_bake(Operator):
+    """Simulate the school once and key every enabled fish on every frame"""
+
+    bl_idname = "lifefish.bake"
+    bl_label = "Bake LifeFish"
+    bl_options = {"REGISTER", "UNDO"}
+
+    selected_only: BoolProperty(name="Selected Only", default=False,
+                                description="Bake only the selected fish")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        from ..core.simulate import SimCancelled
+
+        scene = context.scene
+        progress = _Progress(context, "Baking LifeFish")
+        try:
+            objs = None
+            warnings: list[str] = []
+            if self.selected_only:
+                objs, warnings = bake.collect(scene, context.selected_objects)
+            result = bake.bake(scene, objs, progress=progress)
+        except bake.BakeError as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        except SimCancelled:
+            self.report({"WARNING"}, "Bake cancelled: nothing was changed")
+            return {"CANCELLED"}
+        except Exception as e:  # a bug: the scene was restored, say so plainly
+            traceback.print_exc()
+            self.report({"ERROR"}, f"Bake failed and nothing was changed: {e!r} (details "
+                        "in the system console; please report it)")
+            return {"CANCELLED"}
+        finally:
+            progress.end()
+        for w in warnings + result.warnings:
+            self.report({"WARNING"}, w)
+        self.report({"INFO"}, result.message())
+        return {"FINISHED"}
+
+
+class LIFEFISH_OT_clear_bake(Operator):
+    """Remove exactly the keys the bake wrote and restore each fish's own transform"""
+
+    bl_idname = "lifefish.clear_bake"
+    bl_label = "Clear LifeFish Bake"
+    bl_options = {"REGISTER", "UNDO"}
+
+    selected_only: BoolProperty(name="Selected Only", default=False,
+                                description="Clear only the selected fish")
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene is not None
+
+    def execute(self, context):
+        pool = context.selected_objects if self.selected_only else context.scene.objects
+        cleared = bake.clear([o for o in pool if o.lifefish.baked])
+        if not cleared:
+            self.report({"WARNING"}, "Nothing to clear: no baked fish"
+                        + (" selected" if self.selected_only else ""))
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Cleared the bake of {len(cleared)} fish")
+        return {"FINISHED"}
+
+
+class LIFEFISH_OT_add_school(Operator):
+    """Add fish as linked duplicates of the active fish, inside the tank, not overlapping"""
+
+    bl_idname = "lifefish.add_school"
+    bl_label = "Add School"
+    bl_options = {"REGISTER", "UNDO"}
+
+    count: IntProperty(name="Count", default=12, min=1, max=500,
+                       description="How many fish to add")
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        if obj is None or obj.type not in bake.FISH_TYPES:
+            cls.poll_message_set("Select a template fish (an armature or mesh) first")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        self.count = context.scene.lifefish.school_count
+        return self.execute(context)
+
+    def execute(self, context):
+        scene, tmpl = context.scene, context.active_object
+        try:
+            if tmpl.library is not None:
+                raise bake.BakeError(f"Template '{tmpl.name}' is linked from a library: "
+                                     "make it local first")
+            us = bake.unit_scale(scene)
+            tank = bake.tank_of(scene, us)
+            params = bake.fish_params(tmpl)
+            spots = self._spots(scene, tmpl, tank, us, params.fin.body_length)
+        except (bake.BakeError, ParamError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        seed = 1 + max([o.lifefish.seed for o in scene.objects if o.lifefish.enabled]
+                       + [tmpl.lifefish.seed])
+        base = np.array(tmpl.matrix_world)
+        base[:3, 3] = 0
+        made = []
+        for k, (pos, yaw) in enumerate(spots):
+            new = _duplicate(tmpl)
+            m = Matrix.Translation(pos) @ Matrix.Rotation(yaw, 4, "Z") @ Matrix(base.tolist())
+            new.matrix_world = m
+            new.lifefish.enabled = True
+            new.lifefish.seed = seed + k
+            made.append(new)
+        for o in context.selected_objects:
+            o.select_set(False)
+        for o in made:
+            o.select_set(True)
+        self.report({"INFO"}, f"Added {len(made)} fish from '{tmpl.name}' "
+                    f"(seeds {seed}-{seed + len(made) - 1})")
+        return {"FINISHED"}
+
+    def _spots(self, scene, tmpl, tank, us, body_length):
+        """Non-overlapping (world position, yaw) inside the tank, in Blender units."""
+        size = max(body_length / us, max(tmpl.dimensions) if tmpl.type != "ARMATURE"
+                   else _hierarchy_size(tmpl))
+        spacing = 1.2 * size
+        half = tank.size / (2 * us) - spacing / 2
+        if np.any(half <= 0):
+            raise bake.BakeError(f"The tank is too small for '{tmpl.name}' "
+                                 f"({size:.3g} units long): make the tank bigger or the "
+                                 "fish smaller")
+        rng = np.random.default_rng(scene.lifefish.seed)
+        rot, centre = tank.matrix[:3, :3], tank.matrix[:3, 3] / us
+        taken = [np.array(o.matrix_world.translation) for o in scene.objects
+                 if o.lifefish.enabled and o != tmpl]
+        out = []
+        for _ in range(self.count):
+            for _try in range(500):
+                p = centre + rot @ rng.uniform(-half, half)
+                if all(np.linalg.norm(p - q) >= spacing for q in taken):
+                    break
+            else:
+                raise bake.BakeError(f"Could not place {self.count} fish in the tank "
+                                     "without overlapping: add fewer fish or enlarge the "
+                                     "tank")
+            taken.append(p)
+            out.append((p, float(rng.uniform(-math.pi, math.pi))))
+        return out
+
+
+def _hierarchy_size(obj) -> float:
+    """Largest world-space extent of an object and its mesh children."""
+    pts = []
+    for o in (obj, *obj.children_recursive):
+        if o.type == "MESH":
+            pts += [o.matrix_world @ v.co for v in o.data.vertices]
+    if not pts:
+        return max(obj.dimensions)
+    a = np.array(pts)
+    return float(np.max(a.max(axis=0) - a.min(axis=0)))
+
+
+def _duplicate(tmpl):
+    """A linked duplicate of a fish (and its children, re-pointed at the copy)."""
+    new = tmpl.copy()
+    new.animation_data_clear()
+    lf = new.lifefish
+    lf.baked, lf.baked_fin_bone, lf.baked_fin_index, lf.created_action = False, "", -1, False
+    for coll in tmpl.users_collection:
+        coll.objects.link(new)
+    for child in tmpl.children:
+        c = child.copy()
+        c.animation_data_clear()
+        c.parent = new
+        c.matrix_parent_inverse = child.matrix_parent_inverse.copy()
+        for m in c.modifiers:
+            if m.type == "ARMATURE" and m.object == tmpl:
+                m.object = new
+        for coll in child.users_collection:
+            coll.objects.link(c)
+    return new
+
+
+class LIFEFISH_OT_preset_load(Operator):
+    """Load a preset's parameters into the active and the selected fish"""
+
+    bl_idname = "lifefish.preset_load"
+    bl_label = "Load Fish Preset"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Preset", description="Preset name")
+
+    @classmethod
+    def poll(cls, context):
+        if context.active_object is None:
+            cls.poll_message_set("Select a fish first")
+            return False
+        return True
+
+    def execute(self, context):
+        targets = _fish_targets(context)
+        if not targets:
+            self.report({"ERROR"}, "No fish to load the preset into: select an armature, "
+                        "mesh or empty")
+            return {"CANCELLED"}
+        try:
+            params = presets.load(self.name)
+        except ParamError as e:
+            self.report({"ERROR"}, f"Preset not loaded: {e}")
+            return {"CANCELLED"}
+        for o in targets:
+            set_params(o.lifefish.params, params)
+            o.lifefish.preset = self.name
+        self.report({"INFO"}, f"Loaded preset '{self.name}' into {len(targets)} fish")
+        return {"FINISHED"}
+
+
+class LIFEFISH_OT_preset_add(Operator):
+    """Save the active fish's parameters as a user preset"""
+
+    bl_idname = "lifefish.preset_add"
+    bl_label = "Save Fish Preset"
+    bl_options = {"REGISTER"}
+
+    name: StringProperty(name="Name", description="Name of the new preset",
+                         default="My Fish")
+
+    @classmethod
+    def poll(cls, context):
+        if context.active_object is None:
+            cls.poll_message_set("Select a fish first")
+            return False
+        return True
+
+    def invoke(self, context, event):
+        return context.window_manager.invoke_props_dialog(self)
+
+    def execute(self, context):
+        obj = context.active_object
+        try:
+            params = bake.fish_params(obj)
+            path = presets.save_user(self.name, params)
+        except (bake.BakeError, ParamError, OSError) as e:
+            self.report({"ERROR"}, f"Preset not saved: {e}")
+            return {"CANCELLED"}
+        obj.lifefish.preset = path.stem
+        self.report({"INFO"}, f"Saved preset '{path.stem}' to {path}")
+        return {"FINISHED"}
+
+
+class LIFEFISH_OT_preset_remove(Operator):
+    """Delete a user preset (shipped presets stay)"""
+
+    bl_idname = "lifefish.preset_remove"
+    bl_label = "Remove Fish Preset"
+    bl_options = {"REGISTER"}
+
+    name: StringProperty(name="Name", description="The user preset to delete")
+
+    def invoke(self, context, event):
+        if not self.name and context.active_object is not None:
+            self.name = context.active_object.lifefish.preset
+        return context.window_manager.invoke_confirm(self, event)
+
+    def execute(self, context):
+        try:
+            path = presets.remove_user(self.name)
+        except (ParamError, OSError) as e:
+            self.report({"ERROR"}, f"Preset not removed: {e}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Removed preset '{self.name}' ({path})")
+        return {"FINISHED"}
+
+
+classes = (LIFEFISH_OT_bake, LIFEFISH_OT_clear_bake, LIFEFISH_OT_add_school,
+           LIFEFISH_OT_preset_load, LIFEFISH_OT_preset_add, LIFEFISH_OT_preset_remove)

@@ -1,0 +1,222 @@
+"""Scene and object settings: ``Scene.lifefish`` and ``Object.lifefish``.
+
+The fish parameters are generated from ``core.params.param_table()``, so ranges, units
+and tooltips have one source of truth.
+"""
+
+import math
+
+import bpy
+import numpy as np
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    IntVectorProperty,
+    PointerProperty,
+    StringProperty,
+)
+from bpy.types import PropertyGroup
+
+from ..core.params import GROUPS, MODULES, FishParams, param_table
+
+AXIS_ITEMS = [
+    ("POS_X", "+X", "The model's +X axis"), ("NEG_X", "-X", "The model's -X axis"),
+    ("POS_Y", "+Y", "The model's +Y axis"), ("NEG_Y", "-Y", "The model's -Y axis"),
+    ("POS_Z", "+Z", "The model's +Z axis"), ("NEG_Z", "-Z", "The model's -Z axis"),
+]
+FIN_AXIS_ITEMS = [("AUTO", "Auto", "The bone axis best aligned with the model's up axis, "
+                   "signed so that a positive fin angle swings the fin to the fish's left")]
+FIN_AXIS_ITEMS += [(k, n, f"Rotate about the bone's {n} axis (a positive fin angle is a "
+                    "positive rotation about it)") for k, n, _ in AXIS_ITEMS]
+ROTATION_MODES = ("QUATERNION", "XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX", "AXIS_ANGLE")
+GROUP_LABELS = {
+    "selection": "Selection (Markov Chain)", "accelerate": "Accelerate", "glide": "Glide",
+    "brake": "Brake", "senses": "Senses and Memory", "posture": "Posture",
+    "actuator": "Actuator", "fin": "Caudal Fin", "individual": "Individual",
+    "schooling": "Schooling", "obstacle": "Obstacles", "startle": "Startle",
+    "goal": "Goal", "body": "Body and Pectoral Fins",
+}
+
+
+def _tooltip(meta: dict) -> str:
+    unit = meta.get("unit") or ""
+    text = meta["doc"].rstrip(".")
+    if meta.get("matrix"):
+        return f"{text}. Rows: current module, columns: next ({', '.join(MODULES)}); " \
+               "each row must sum to 1"
+    rng = f"{meta['lo']:g} to {meta['hi']:g}"
+    return f"{text}. Unit: {unit}, range {rng}" if unit else f"{text}. Range {rng}"
+
+
+def _precision(default: float) -> int:
+    if default == 0 or abs(default) >= 1:
+        return 3
+    return min(6, max(3, 2 - int(math.floor(math.log10(abs(default))))))
+
+
+def _param_property(default, meta: dict):
+    label = meta["label"]
+    unit = meta.get("unit")
+    name = f"{label} ({unit})" if unit else label
+    desc = _tooltip(meta)
+    if meta.get("matrix"):
+        flat = [float(x) for row in default for x in row]
+        return FloatVectorProperty(name=name, description=desc, size=16, default=flat,
+                                   min=0.0, max=1.0, precision=3, step=1)
+    if meta.get("flag"):
+        return BoolProperty(name=name, description=desc, default=bool(default))
+    if meta.get("integer"):
+        return IntProperty(name=name, description=desc, default=int(default),
+                           min=int(meta["lo"]), max=int(meta["hi"]))
+    prec = _precision(float(default))
+    return FloatProperty(name=name, description=desc, default=float(default),
+                         min=float(meta["lo"]), max=float(meta["hi"]), precision=prec,
+                         step=1 if prec > 3 else 10)
+
+
+def _make_group_classes() -> dict:
+    by_group: dict[str, dict] = {g: {} for g in GROUPS}
+    for group, name, default, meta in param_table():
+        by_group[group][name] = _param_property(default, meta)
+    out = {}
+    for group, annotations in by_group.items():
+        cls = type(f"LIFEFISH_PG_{group}", (PropertyGroup,), {
+            "__annotations__": annotations,
+            "__doc__": (GROUPS[group].__doc__ or group).splitlines()[0]})
+        out[group] = cls
+    return out
+
+
+GROUP_CLASSES = _make_group_classes()
+LIFEFISH_PG_params = type("LIFEFISH_PG_params", (PropertyGroup,), {
+    "__annotations__": {g: PointerProperty(type=c) for g, c in GROUP_CLASSES.items()},
+    "__doc__": "All parameters of one virtual fish"})
+
+
+def _exact(value: float) -> float:
+    """The decimal a single-precision property holds (0.004, not 0.004000000189989805)."""
+    return float(str(np.float32(value)))
+
+
+def params_to_dict(pg) -> dict:
+    """The generated properties as a nested dict that ``FishParams.from_dict`` reads.
+
+    Blender stores floats in single precision; each value is read back as the shortest
+    decimal that rounds to it, so a preset loaded into the panel bakes exactly as the
+    preset file says.
+    """
+    out: dict = {}
+    for group, name, _default, meta in param_table():
+        value = getattr(getattr(pg, group), name)
+        if meta.get("matrix"):
+            flat = [_exact(x) for x in value]
+            value = [flat[i * 4:i * 4 + 4] for i in range(4)]
+        elif meta.get("flag"):
+            value = bool(value)
+        elif meta.get("integer"):
+            value = int(value)
+        else:
+            value = _exact(value)
+        out.setdefault(group, {})[name] = value
+    return out
+
+
+def set_params(pg, params: FishParams) -> None:
+    """Copy a validated ``FishParams`` into the generated properties."""
+    d = params.to_dict()
+    for group, name, _default, meta in param_table():
+        value = d[group][name]
+        if meta.get("matrix"):
+            value = [float(x) for row in value for x in row]
+        setattr(getattr(pg, group), name, value)
+
+
+def fin_bone_search(self, context, edit_text):
+    """Bone names of the fish's armature, for the fin bone search field."""
+    obj = self.id_data
+    if getattr(obj, "type", None) != "ARMATURE":
+        return []
+    return [b.name for b in obj.data.bones if edit_text.lower() in b.name.lower()]
+
+
+def _poll_tank(self, obj):
+    return obj.type == "MESH"
+
+
+class LIFEFISH_PG_fish(PropertyGroup):
+    """Per-object LifeFish settings (``Object.lifefish``)."""
+
+    enabled: BoolProperty(name="Fish", default=False,
+                          description="Bake this object as a LifeFish fish")
+    preset: StringProperty(name="Preset", default="",
+                           description="The preset the parameters were last loaded from")
+    seed: IntProperty(name="Fish Seed", default=0, min=0,
+                      description="This fish's own random seed (with the scene seed)")
+    params: PointerProperty(type=LIFEFISH_PG_params)
+    fin_bone: StringProperty(
+        name="Fin Bone", default="", search=fin_bone_search,
+        description="The caudal-fin pose bone to swing; empty: found by name "
+                    "(caudal, tail, fin)")
+    forward_axis: EnumProperty(name="Forward", items=AXIS_ITEMS, default="POS_X",
+                               description="The model's local axis that points forward")
+    up_axis: EnumProperty(name="Up", items=AXIS_ITEMS, default="POS_Z",
+                          description="The model's local axis that points up (dorsal)")
+    fin_axis: EnumProperty(name="Fin Axis", items=FIN_AXIS_ITEMS, default="AUTO",
+                           description="The fin bone's rotation axis for the side-to-side "
+                                       "swing")
+    # Bookkeeping of the last bake, so that clear removes exactly what bake wrote.
+    baked: BoolProperty(name="Baked", default=False, options={"HIDDEN"})
+    baked_range: IntVectorProperty(name="Baked Frames", size=2, default=(0, 0),
+                                   options={"HIDDEN"})
+    baked_fin_bone: StringProperty(default="", options={"HIDDEN"})
+    created_action: BoolProperty(default=False, options={"HIDDEN"})
+    baked_fin_index: IntProperty(default=-1, options={"HIDDEN"})
+    prev_rotation_mode: StringProperty(default="", options={"HIDDEN"})
+    prev_bone_rotation_mode: StringProperty(default="", options={"HIDDEN"})
+    rest_location: FloatVectorProperty(size=3, options={"HIDDEN"})
+    rest_quaternion: FloatVectorProperty(size=4, default=(1, 0, 0, 0), options={"HIDDEN"})
+    rest_euler: FloatVectorProperty(size=3, options={"HIDDEN"})
+    rest_axis_angle: FloatVectorProperty(size=4, default=(0, 0, 1, 0),
+                                         options={"HIDDEN"})
+    rest_bone_euler: FloatVectorProperty(size=3, options={"HIDDEN"})
+
+
+class LIFEFISH_PG_scene(PropertyGroup):
+    """Scene-level LifeFish settings (``Scene.lifefish``)."""
+
+    tank: PointerProperty(name="Tank", type=bpy.types.Object, poll=_poll_tank,
+                          description="A box-shaped mesh: its bounds (with rotation, "
+                                      "scale and mirroring) are the water volume")
+    food: PointerProperty(name="Food", type=bpy.types.Collection,
+                          description="Objects in this collection are food; animated "
+                                      "food is followed frame by frame")
+    use_frame_range: BoolProperty(name="Custom Range", default=False,
+                                  description="Bake a custom frame range instead of the "
+                                              "scene's")
+    frame_start: IntProperty(name="Start", default=1, description="First baked frame")
+    frame_end: IntProperty(name="End", default=250, description="Last baked frame")
+    seed: IntProperty(name="Seed", default=0, min=0,
+                      description="Scene random seed: the same seed gives the same motion")
+    sim_rate: IntProperty(name="Steps per Second", default=60, min=10, max=10000,
+                          description="The simulator's fixed integration rate: the step "
+                                      "is 1/rate seconds, independent of the frame rate "
+                                      "(kept as a whole rate so the step is exact)")
+    school_count: IntProperty(name="Count", default=12, min=1, max=500,
+                              description="How many fish Add School creates")
+
+
+classes = (*GROUP_CLASSES.values(), LIFEFISH_PG_params, LIFEFISH_PG_fish,
+           LIFEFISH_PG_scene)
+
+
+def register_properties() -> None:
+    bpy.types.Scene.lifefish = PointerProperty(type=LIFEFISH_PG_scene)
+    bpy.types.Object.lifefish = PointerProperty(type=LIFEFISH_PG_fish)
+
+
+def unregister_properties() -> None:
+    del bpy.types.Object.lifefish
+    del bpy.types.Scene.lifefish
