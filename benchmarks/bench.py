@@ -3,6 +3,7 @@
     python benchmarks/bench.py                 # everything (bake cases need bpy)
     python benchmarks/bench.py --sim-only      # simulator only, no bpy needed
     python benchmarks/bench.py --markdown out/bench.md
+    python benchmarks/bench.py --readme        # refresh the README's table
 
 Peak memory is the case process's maximum resident set size.
 """
@@ -203,6 +204,8 @@ def main() -> int:
     ap.add_argument("--case", nargs="+", help=argparse.SUPPRESS)
     ap.add_argument("--sim-only", action="store_true", help="skip the bake cases")
     ap.add_argument("--markdown", help="also write the table to this file")
+    ap.add_argument("--readme", action="store_true",
+                    help="also put the table into README.md between the bench markers")
     args = ap.parse_args()
     if args.case:
         kind, n, secs = args.case[0], int(args.case[1]), float(args.case[2])
@@ -222,6 +225,13 @@ def main() -> int:
     if args.markdown:
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(args.markdown).write_text(table)
+    if args.readme:
+        readme = ROOT / "README.md"
+        text = readme.read_text(encoding="utf-8")
+        head, rest = text.split("<!-- bench:begin -->", 1)
+        tail = rest.split("<!-- bench:end -->", 1)[1]
+        readme.write_text(f"{head}<!-- bench:begin -->\n{table}<!-- bench:end -->{tail}",
+                          encoding="utf-8")
     return 0
 
 
