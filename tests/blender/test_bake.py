@@ -248,7 +248,8 @@ def test_model_axes_minus_y_forward(lf):
     sim = lf.simulate
     co = np.array([v.co for v in tank.data.vertices])
     t = sim.Tank.from_box(np.array(tank.matrix_world), co.min(0), co.max(0))
-    cfg = sim.SimConfig(tank=t, fps=24.0, n_frames=20, seed=0, dt=1 / bpy.context.scene.lifefish.sim_rate)
+    dt = 1 / bpy.context.scene.lifefish.sim_rate
+    cfg = sim.SimConfig(tank=t, fps=24.0, n_frames=20, seed=0, dt=dt)
     res = sim.simulate([lf.params.FishParams()], cfg, fish_seeds=[0],
                        initial_position=[(0, 0, 0.2)], initial_yaw=[-math.pi / 2],
                        initial_pitch=[0.0])
