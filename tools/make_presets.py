@@ -34,7 +34,7 @@ BURST_TARGET = [[0.65, 0.05, 0.10, 0.20], [0.65, 0.05, 0.10, 0.20],
 CALM = {"selection": {"free_matrix": CALM_FREE, "target_matrix": CALM_TARGET},
         "brake": {"b_v": 2.0, "b_w": 2.0}}
 BURST = {"selection": {"free_matrix": BURST_FREE, "target_matrix": BURST_TARGET},
-         "brake": {"b_v": 12.0, "b_w": 4.0}}
+         "brake": {"b_v": 4.0, "b_w": 4.0}}
 STRAIGHT, CALM_TURNS = {"a_theta": 3.0, "a_phi": 1.0}, {"a_theta": 10.0, "a_phi": 60.0}
 BODY = {"spine_amplitude": 12.0, "wave_lag": 0.7, "turn_bend": 4.0, "head_yaw": 0.3,
         "bank": 4.0, "pectoral_amplitude": 30.0, "pectoral_frequency": 3.0,
@@ -44,10 +44,10 @@ VIDELER = "Speeds after Videler, Fish Swimming (1993)"
 PRESETS = {
     "p1": mk("P1", "Paper pattern 1: no sudden speed changes, no complex turns; turns "
              "only at the walls and shuttles across the tank.",
-             **CALM, accelerate={"force": 0.0012, **STRAIGHT}),
+             **CALM, accelerate={"force": 0.0009, **STRAIGHT}),
     "p2": mk("P2", "Paper pattern 2: no sudden speed changes, but complex turns: changes "
              "direction often, not only at walls.",
-             **CALM, accelerate={"force": 0.0012, **CALM_TURNS, "body_radius": 0.025}),
+             **CALM, accelerate={"force": 0.0009, **CALM_TURNS, "body_radius": 0.022}),
     "p3": mk("P3", "Paper pattern 3: sudden accelerations and stops, no complex turns.",
              **BURST, accelerate={"force": 0.004, **STRAIGHT}),
     "p4": mk("P4", "Paper pattern 4: sudden accelerations and stops with complex turns; "
