@@ -121,10 +121,13 @@ def test_spine_wave_lags_toward_the_tail_and_bends_into_turns():
         d12 = delay(spine[:, i, 1], spine[:, i, 2])
         d2f = delay(spine[:, i, 2], res.fin_angle[:, i])
         assert d01 > 0 and d12 > 0 and d2f > 0, (d01, d12, d2f)
-    # Curving into turns: mean rear bend has the sign of the yaw rate.
+    # Curving into turns: averaged over the beat, the body bends toward the turn.
     yr = res.extra["yaw_rate"]
     turning = np.abs(yr) > 1.0
-    assert np.mean(np.sign(spine[:, :, 2][turning]) == np.sign(yr[turning])) > 0.6
+    for k in range(3):
+        bend = spine[:, :, k]
+        assert bend[yr > 1.0].mean() > math.radians(0.5)
+        assert bend[yr < -1.0].mean() < -math.radians(0.5)
     # Banking into turns: roll opposes the yaw rate (left turn, left side down).
     assert np.mean(np.sign(res.extra["roll"][turning]) == -np.sign(yr[turning])) > 0.99
 
