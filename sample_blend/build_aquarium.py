@@ -585,24 +585,35 @@ def oidn_available():
 
 
 def configure_lifefish(scene):
-    """Point the LifeFish add-on at the tank, food and fish, if available."""
+    """Store the LifeFish settings in the scene: tank, food, obstacles and the school.
+
+    The add-on is registered from this repository (unless some LifeFish is already
+    registered); each School armature becomes a fish with the 'sapphire_devil' preset,
+    its own seed and the 'caudal_fin' bone. Returns True when the settings were stored.
+    """
     if REPO_ROOT not in sys.path:
         sys.path.insert(0, REPO_ROOT)
-    try:
+    if not hasattr(bpy.types.Scene, "lifefish"):
         import lifefish_addon
 
-        if not hasattr(bpy.types.Scene, "lifefish"):
-            lifefish_addon.register()
-        settings = scene.lifefish
-        settings.tank = bpy.data.objects["Tank"]
-        settings.food_collection = bpy.data.collections["Food"]
-        for obj in bpy.data.collections["School"].objects:
-            if obj.type == "ARMATURE":
-                obj.lifefish.enabled = True
-                obj.lifefish.fin_bone = "caudal_fin"
-    except Exception as exc:  # noqa: BLE001 - add-on may be mid-development
-        print(f"LifeFish configuration skipped: {exc!r}")
-        return False
+        lifefish_addon.register()
+    from lifefish_addon.blender.props import set_params
+    from lifefish_addon.core.params import load_preset
+
+    settings = scene.lifefish
+    settings.tank = bpy.data.objects["Tank"]
+    settings.food = bpy.data.collections["Food"]
+    settings.obstacles = bpy.data.collections["Obstacles"]
+    params = load_preset("sapphire_devil")
+    fish = sorted((o for o in bpy.data.collections["School"].objects
+                   if o.type == "ARMATURE"), key=lambda o: o.name)
+    for seed, obj in enumerate(fish):
+        lf = obj.lifefish
+        lf.enabled = True
+        lf.seed = seed
+        lf.fin_bone = "caudal_fin"
+        set_params(lf.params, params)
+        lf.preset = "sapphire_devil"
     return True
 
 

@@ -31,6 +31,7 @@ def test_paper_presets_have_new_behaviours_off():
         assert fp.schooling.attraction == 0
         assert fp.startle.distance == 0 and fp.goal.weight == 0
         assert fp.body.spine_amplitude == 0 and fp.body.pectoral_amplitude == 0
+        assert fp.body.turn_bend == 0 and fp.body.bank == 0
 
 
 def test_separation_keeps_fish_apart_and_school_is_tighter():

@@ -116,3 +116,72 @@ def test_to_metres():
     m[:3, 3] = [10, 0, 0]
     assert np.allclose(mp.to_metres(m, 0.01)[:3, 3], [0.1, 0, 0])
     assert np.allclose(mp.to_metres(m, 0.01)[:3, :3], np.eye(3) * 0.01)
+
+
+# --- body bone axes, paths and obstacle grids (issue 6) --------------------------------
+
+def test_spine_columns_spread_over_the_body():
+    from lifefish_addon.core.mapping import spine_columns
+    assert spine_columns(1) == [1]
+    assert spine_columns(2) == [0, 2]
+    assert spine_columns(3) == [0, 1, 2]
+
+
+def test_yaw_and_pectoral_axes():
+    from lifefish_addon.core.mapping import pectoral_axis, yaw_axis
+    # A bone pointing backward (-X), roll up: bone X = +Y (left)... build it explicitly.
+    y = np.array([-1.0, 0, 0])
+    z = np.array([0, 0, 1.0])
+    m = np.column_stack([np.cross(y, z), y, z])
+    index, sign = yaw_axis(m)
+    assert index == 2 and sign == 1.0
+    # Pectoral fin folded back along the left flank: spreading = about the up axis,
+    # positive moves the tip to the left (outward); mirrored for the right fin.
+    yl = np.array([-0.9, 0.39, -0.2])
+    yl /= np.linalg.norm(yl)
+    xl = np.cross(yl, z)
+    xl /= np.linalg.norm(xl)
+    ml = np.column_stack([xl, yl, np.cross(xl, yl)])
+    i, s = pectoral_axis(ml, side=1)
+    assert i == 2
+    c, sn = np.cos(0.3 * s), np.sin(0.3 * s)  # rotate the tip about the bone's axis i
+    rot = ml @ np.array([[c, -sn, 0], [sn, c, 0], [0, 0, 1]]) @ ml.T
+    assert (rot @ yl)[1] > yl[1]  # further out to the left
+    mr = ml * np.array([1, -1, 1])[:, None]  # mirror across the mid-plane
+    mr[:, 0] *= -1  # keep it right-handed
+    i, s = pectoral_axis(mr, side=-1)
+    c, sn = np.cos(0.3 * s), np.sin(0.3 * s)
+    rot = mr @ np.array([[c, -sn, 0], [sn, c, 0], [0, 0, 1]]) @ mr.T
+    assert (rot @ mr[:, 1])[1] < mr[1, 1]  # further out to the right
+
+
+def test_polyline_and_chain_order():
+    from lifefish_addon.core.mapping import chain_order, polyline_positions
+    pts = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0.0]])
+    got = polyline_positions(pts, np.array([0, 0.25, 0.5, 0.75, 1]))
+    np.testing.assert_allclose(got, [[0, 0, 0], [0.5, 0, 0], [1, 0, 0], [1, 0.5, 0],
+                                     [1, 1, 0]])
+    assert chain_order(np.array([[2, 1], [1, 0]]), 3).tolist() in ([0, 1, 2], [2, 1, 0])
+    assert chain_order(np.array([[0, 2], [2, 1]]), 3).tolist() == [0, 2, 1]
+
+
+def test_sdf_grid_layout_parity_and_sign():
+    from lifefish_addon.core import sdf
+    origin, h, shape = sdf.grid_layout([0, 0, 0], [0.9, 0.45, 0.45], 0.01, 200_000)
+    assert h == 0.01 and shape == (91, 46, 46) and np.all(origin == 0)
+    origin2, h2, shape2 = sdf.grid_layout([0, 0, 0], [2, 2, 2], 0.01, 200_000)
+    assert h2 > 0.01 and np.prod(shape2) <= 200_000
+    assert origin2[0] + h2 * (shape2[0] - 1) >= 2  # still covers the box
+    # A unit-ish sphere: parity from analytic crossings gives the inside exactly.
+    origin, h, shape = sdf.grid_layout([-1, -1, -1], [1, 1, 1], 0.1, 100_000)
+    ys, zs = sdf.line_coords(origin, h, shape)
+    r = 0.75
+    cross = [(-np.sqrt(r * r - y * y - z * z), np.sqrt(r * r - y * y - z * z))
+             if y * y + z * z < r * r else () for y, z in zip(ys, zs)]
+    xs = origin[0] + h * np.arange(shape[0])
+    inside = sdf.inside_from_crossings(xs, cross, shape)
+    pts = sdf.grid_points(origin, h, shape)
+    expect = np.linalg.norm(pts, axis=1) < r
+    assert np.mean(inside == expect) > 0.999
+    d = np.abs(np.linalg.norm(pts, axis=1) - r)
+    np.testing.assert_allclose(sdf.signed(d, inside)[expect], -d[expect])

@@ -201,3 +201,31 @@ def test_scene_settings(blend_path):
     assert any(o.type == "LIGHT" for o in scene.objects)
     assert scene.world is not None
     assert math.isclose(scene.render.fps_base, 1.0)
+
+
+def test_lifefish_settings_stored(blend_path):
+    """The .blend carries the LifeFish scene and fish settings (read back as raw
+    properties, so this holds whether or not the add-on is registered)."""
+    scene = bpy.context.scene
+    st = scene.get("lifefish") if not hasattr(scene, "lifefish") else None
+    if st is None:
+        st = scene.lifefish
+        tank, food, obstacles = st.tank, st.food, st.obstacles
+    else:
+        tank, food, obstacles = st["tank"], st["food"], st["obstacles"]
+    assert tank.name == "Tank" and food.name == "Food" and obstacles.name == "Obstacles"
+    fish = sorted(school_armatures(), key=lambda o: o.name)
+    assert len(fish) == 12
+    seeds = []
+    for o in fish:
+        lf = o.lifefish if hasattr(o, "lifefish") else None
+        get = (lambda k, lf=lf: getattr(lf, k)) if lf is not None else \
+            (lambda k, o=o: o["lifefish"][k])
+        assert get("enabled")
+        assert get("preset") == "sapphire_devil"
+        assert get("fin_bone") == "caudal_fin"
+        seeds.append(get("seed"))
+        if lf is not None:  # the preset's values, not the defaults
+            assert lf.params.body.spine_amplitude == pytest.approx(12.0)
+            assert lf.params.fin.body_length == pytest.approx(0.065, abs=0.02)
+    assert seeds == list(range(12))

@@ -1,14 +1,19 @@
 """The one F-curve writer: legacy actions (4.2-4.3) and slotted actions (4.4+, 5.0).
 
 The bake owns a fixed set of channels (object location, rotation_quaternion and one
-Euler component of the fin pose bone) and, on them, only the keys inside the baked frame
-range. Writing replaces those keys in bulk (``foreach_set``) and keeps every other key;
-``snapshot``/``restore`` make a multi-object write all or nothing.
+Euler component of each baked pose bone) and, on them, only the keys inside the baked
+frame range. Writing replaces those keys in bulk (``foreach_set``) and keeps every other
+key; ``snapshot``/``restore`` make a multi-object write all or nothing.
+
+Cost: a channel without keys to keep is written with ``add`` plus four bulk sets (co,
+interpolation and the easing constants) and one ``update``; only a channel that carries
+user keys outside the baked range is read and rewritten in full. A snapshot is one C-level
+copy of the object's action (``Action.copy``), read back only if the write fails.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import bpy
 import numpy as np
@@ -116,15 +121,25 @@ def _new_keys(frames: np.ndarray, values: np.ndarray, template: dict) -> dict:
     return out
 
 
+_DEFAULTS: dict = {}
+
+
 def _default_key() -> dict:
-    """Blender's default attributes of a freshly added keyframe."""
-    defaults = {"easing": "AUTO", "handle_left_type": "AUTO_CLAMPED",
-                "handle_right_type": "AUTO_CLAMPED", "type": "KEYFRAME"}
-    out = {name: np.asarray(_enum_value(name, v), np.int32) for name, v in defaults.items()}
-    out.update(back=np.float32(1.70158), amplitude=np.float32(0.8),
-               period=np.float32(4.1), select_control_point=np.bool_(False),
-               select_left_handle=np.bool_(False), select_right_handle=np.bool_(False))
-    return {k: np.asarray(v) for k, v in out.items()}
+    """The attributes of a key made by ``keyframe_points.add`` and the fast writer.
+
+    That is Blender's ``keyframe_insert`` key (selected, auto-clamped handles, the
+    easing constants of a new key) with linear interpolation.
+    """
+    if not _DEFAULTS:
+        defaults = {"easing": "AUTO", "handle_left_type": "AUTO_CLAMPED",
+                    "handle_right_type": "AUTO_CLAMPED", "type": "KEYFRAME"}
+        out = {name: np.asarray(_enum_value(name, v), np.int32)
+               for name, v in defaults.items()}
+        out.update(back=np.float32(1.70158), amplitude=np.float32(0.8),
+                   period=np.float32(4.1), select_control_point=np.bool_(True),
+                   select_left_handle=np.bool_(True), select_right_handle=np.bool_(True))
+        _DEFAULTS.update({k: np.asarray(v) for k, v in out.items()})
+    return _DEFAULTS
 
 
 def _outside(frames: np.ndarray, ranges) -> np.ndarray:
@@ -134,32 +149,87 @@ def _outside(frames: np.ndarray, ranges) -> np.ndarray:
     return keep
 
 
+def _new_fcurve(curves, path: str, index: int, group: str | None):
+    if LEGACY:
+        return curves.new(path, index=index, action_group=group or "")
+    return curves.new(path, index=index, group_name=group or "")
+
+
+_CONST: dict = {}
+
+
+def _constant(name: str, n: int) -> np.ndarray:
+    """A cached (n,) array of one key attribute's value for new keys."""
+    a = _CONST.get((name, n))
+    if a is None:
+        if name == "interpolation":
+            a = np.full(n, _enum_value("interpolation", "LINEAR"), np.int32)
+        else:
+            a = np.full(n, _default_key()[name], np.float32)
+        _CONST[(name, n)] = a
+    return a
+
+
+def _write_fast(fc, frames: np.ndarray, values: np.ndarray) -> None:
+    """Key an empty F-curve: add, bulk-set co, interpolation and easing, update once."""
+    n = len(frames)
+    kp = fc.keyframe_points
+    kp.add(n)
+    co = np.empty(2 * n, dtype=np.float32)
+    co[0::2] = frames
+    co[1::2] = values
+    kp.foreach_set("co", co)
+    for name in ("interpolation", "back", "amplitude", "period"):
+        kp.foreach_set(name, _constant(name, n))
+    fc.update()  # sorts nothing (frames ascend) and computes the auto handles
+
+
 def write_channel(obj, path: str, index: int, frames: np.ndarray, values: np.ndarray,
-                  replace_ranges=(), group: str | None = None) -> None:
+                  replace_ranges=(), group: str | None = None, curves=None) -> None:
     """Key ``values`` at ``frames`` (linear), replacing the old keys in those frames.
 
     Keys of the channel outside ``frames`` and outside every (lo, hi) of
-    ``replace_ranges`` are kept exactly.
+    ``replace_ranges`` are kept exactly. ``curves``: the object's F-curve collection,
+    when the caller already has it.
     """
     frames = np.asarray(frames, dtype=np.float64)
     values = np.asarray(values, dtype=np.float64)
-    curves = channelbag_fcurves(obj, create=True)
+    if curves is None:
+        curves = channelbag_fcurves(obj, create=True)
     fc = curves.find(path, index=index)
     if fc is None:
-        if LEGACY:
-            fc = curves.new(path, index=index, action_group=group or "")
-        else:
-            fc = curves.new(path, index=index, group_name=group or "")
-        old = None
-    else:
-        old = read_keys(fc)
-    new = _new_keys(frames, values, _default_key())
-    if old is not None and len(old["co"]):
-        keep = _outside(old["co"][:, 0], [(frames.min(), frames.max()), *replace_ranges])
-        merged = {k: np.concatenate([old[k][keep], new[k]]) for k in new}
-        order = np.argsort(merged["co"][:, 0], kind="stable")
-        new = {k: v[order] for k, v in merged.items()}
-    write_keys(fc, new)
+        _write_fast(_new_fcurve(curves, path, index, group), frames, values)
+        return
+    kp = fc.keyframe_points
+    n_old = len(kp)
+    ranges = [(frames.min(), frames.max()), *replace_ranges]
+    if n_old:
+        first, last = fc.range()
+        if any(lo - 1e-3 <= first and last <= hi + 1e-3 for lo, hi in ranges):
+            kp.clear()  # every old key is in a replaced range: nothing to read
+            _write_fast(fc, frames, values)
+            return
+        co = np.empty(2 * n_old, dtype=np.float32)
+        kp.foreach_get("co", co)
+        keep = _outside(co[0::2], ranges)
+        if keep.any():  # user keys to keep: merge them with the new ones in full
+            old = read_keys(fc)
+            new = _new_keys(frames, values, _default_key())
+            merged = {k: np.concatenate([old[k][keep], new[k]]) for k in new}
+            order = np.argsort(merged["co"][:, 0], kind="stable")
+            merged = {k: v[order] for k, v in merged.items()}
+            write_keys(fc, merged)  # update() computes the new keys' auto handles ...
+            is_old = np.concatenate([np.ones(int(keep.sum()), bool),
+                                     np.zeros(len(frames), bool)])[order]
+            for name in ("handle_left", "handle_right"):  # ... and the user's stay exact
+                h = np.empty(2 * len(order), dtype=np.float32)
+                kp.foreach_get(name, h)
+                h = h.reshape(-1, 2)
+                h[is_old] = merged[name][is_old]
+                kp.foreach_set(name, h.ravel())
+            return
+        kp.clear()
+    _write_fast(fc, frames, values)
 
 
 def remove_range(obj, path: str, index: int, lo: float, hi: float) -> bool:
@@ -168,12 +238,15 @@ def remove_range(obj, path: str, index: int, lo: float, hi: float) -> bool:
     fc = None if curves is None else curves.find(path, index=index)
     if fc is None:
         return False
-    old = read_keys(fc)
-    keep = _outside(old["co"][:, 0], [(lo, hi)])
+    kp = fc.keyframe_points
+    co = np.empty(2 * len(kp), dtype=np.float32)
+    kp.foreach_get("co", co)
+    keep = _outside(co[0::2], [(lo, hi)])
     if not keep.any():
         curves.remove(fc)
-    else:
-        write_keys(fc, {k: v[keep] for k, v in old.items()})
+    elif not keep.all():
+        old = read_keys(fc)  # the kept keys exactly as they are, handles included
+        write_keys(fc, {k: v[keep] for k, v in old.items()}, update=False)
     return True
 
 
@@ -195,27 +268,53 @@ def action_is_empty(obj) -> bool:
 
 @dataclass
 class Snapshot:
-    """What a write may change on one object, to put back if the bake fails."""
+    """What a write may change on one object, to put back if the bake fails.
+
+    ``backup`` is a copy of the object's action taken before the write (None when the
+    write cannot change any existing F-curve); ``channels`` are the (path, index) pairs
+    the write may touch.
+    """
 
     obj: object
     had_anim: bool
     action: object
     slot_handle: int | None
     slot_handles: frozenset = frozenset()
-    curves: dict = field(default_factory=dict)
+    channels: tuple = ()
+    backup: object = None
+
+    def discard(self) -> None:
+        """Drop the backup copy (the write succeeded, or the snapshot was restored)."""
+        if self.backup is not None:
+            bpy.data.actions.remove(self.backup)
+            self.backup = None
+
+
+def _slot_fcurves(action, handle):
+    """The F-curves of ``action`` for the slot with ``handle`` (any action on 4.2)."""
+    if action is None:
+        return None
+    if LEGACY:
+        return action.fcurves
+    from bpy_extras import anim_utils
+
+    slot = next((s for s in action.slots if s.handle == handle), None)
+    bag = None if slot is None else anim_utils.action_get_channelbag_for_slot(action, slot)
+    return None if bag is None else bag.fcurves
 
 
 def snapshot(obj, channels) -> Snapshot:
-    """Record the given (path, index) channels of the object's current action."""
+    """Record what a write of the given (path, index) channels may change."""
     ad = obj.animation_data
     action = ad.action if ad else None
     slot = None if (LEGACY or ad is None or ad.action_slot is None) else ad.action_slot.handle
     handles = frozenset() if (LEGACY or action is None) else \
         frozenset(s.handle for s in action.slots)
-    snap = Snapshot(obj, ad is not None, action, slot, handles)
-    for path, index in channels:
-        fc = find_fcurve(obj, path, index)
-        snap.curves[(path, index)] = None if fc is None else read_keys(fc)
+    channels = tuple(channels)
+    snap = Snapshot(obj, ad is not None, action, slot, handles, channels)
+    curves = channelbag_fcurves(obj)
+    if curves is not None and any(curves.find(p, index=i) is not None for p, i in channels):
+        snap.backup = action.copy()  # C-level copy; read back only on failure
     return snap
 
 
@@ -223,26 +322,35 @@ def restore(snap: Snapshot) -> None:
     """Put a snapshot back: old keys restored, curves/actions/slots made since removed."""
     obj = snap.obj
     ad = obj.animation_data
-    if ad is None:
-        return
-    action = ad.action
-    if action is not None and action != snap.action:
-        ad.action = None  # an action the write created
-        if action.users == 0:
-            bpy.data.actions.remove(action)
-        action = None
-    if action is not None:
-        curves = channelbag_fcurves(obj)
-        for (path, index), data in snap.curves.items():
-            fc = None if curves is None else curves.find(path, index=index)
-            if data is None and fc is not None:
-                curves.remove(fc)
-            elif data is not None and fc is not None:
-                write_keys(fc, data, update=False)
-        if not LEGACY and snap.slot_handle is None and ad.action_slot is not None:
-            ad.action_slot = None
-        if not LEGACY:
-            for slot in [s for s in action.slots if s.handle not in snap.slot_handles]:
-                action.slots.remove(slot)
-    if not snap.had_anim:
-        obj.animation_data_clear()
+    try:
+        if ad is None:
+            return
+        action = ad.action
+        if action is not None and action != snap.action:
+            ad.action = None  # an action the write created
+            if action.users == 0:
+                bpy.data.actions.remove(action)
+            action = None
+        if action is not None:
+            curves = channelbag_fcurves(obj)
+            saved = _slot_fcurves(snap.backup, snap.slot_handle)
+            for path, index in snap.channels:
+                fc = None if curves is None else curves.find(path, index=index)
+                old = None if saved is None else saved.find(path, index=index)
+                if old is None:
+                    if fc is not None:
+                        curves.remove(fc)
+                    continue
+                if fc is None:
+                    fc = _new_fcurve(channelbag_fcurves(obj, create=True), path, index,
+                                     old.group.name if old.group else None)
+                write_keys(fc, read_keys(old), update=False)
+            if not LEGACY and snap.slot_handle is None and ad.action_slot is not None:
+                ad.action_slot = None
+            if not LEGACY:
+                for slot in [s for s in action.slots if s.handle not in snap.slot_handles]:
+                    action.slots.remove(slot)
+        if not snap.had_anim:
+            obj.animation_data_clear()
+    finally:
+        snap.discard()

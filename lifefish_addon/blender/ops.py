@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import traceback
 
+import bpy
 import numpy as np
 from bpy.props import BoolProperty, IntProperty, StringProperty
 from bpy.types import Operator
@@ -25,20 +26,24 @@ def _fish_targets(context) -> list:
 
 
 class _Progress:
-    """window_manager.progress_* plus a status-bar message, both optional headless."""
+    """window_manager.progress_* plus a status-bar and header text, all optional headless."""
 
     def __init__(self, context, title: str):
         self.wm, self.title = context.window_manager, title
         self.ws = getattr(context, "workspace", None)
+        self.area = getattr(context, "area", None)
         if self.wm is not None:
             self.wm.progress_begin(0, 1000)
         self(0.0)
 
-    def __call__(self, fraction: float) -> bool:
+    def __call__(self, fraction: float, note: str = "") -> bool:
+        text = f"{self.title}: {100 * fraction:.0f}%{note}"
         if self.wm is not None:
             self.wm.progress_update(int(1000 * fraction))
         if self.ws is not None:
-            self.ws.status_text_set(f"{self.title}: {100 * fraction:.0f}%")
+            self.ws.status_text_set(text)
+        if self.area is not None:
+            self.area.header_text_set(text)
         return True
 
     def end(self) -> None:
@@ -46,10 +51,12 @@ class _Progress:
             self.wm.progress_end()
         if self.ws is not None:
             self.ws.status_text_set(None)
+        if self.area is not None:
+            self.area.header_text_set(None)
 
 
 class LIFEFISH_OT_bake(Operator):
-    """Simulate the school once and key every enabled fish on every frame"""
+    """Simulate the school once and key every enabled fish on every frame (Esc cancels)"""
 
     bl_idname = "lifefish.bake"
     bl_label = "Bake LifeFish"
@@ -62,34 +69,84 @@ class LIFEFISH_OT_bake(Operator):
     def poll(cls, context):
         return context.scene is not None
 
-    def execute(self, context):
+    def _targets(self, context):
+        if self.selected_only:
+            return bake.collect(context.scene, context.selected_objects)
+        return None, []
+
+    def _failed(self, e) -> set:
         from ..core.simulate import SimCancelled
 
-        scene = context.scene
-        progress = _Progress(context, "Baking LifeFish")
-        try:
-            objs = None
-            warnings: list[str] = []
-            if self.selected_only:
-                objs, warnings = bake.collect(scene, context.selected_objects)
-            result = bake.bake(scene, objs, progress=progress)
-        except bake.BakeError as e:
+        if isinstance(e, bake.BakeError):
             self.report({"ERROR"}, str(e))
-            return {"CANCELLED"}
-        except SimCancelled:
+        elif isinstance(e, SimCancelled):
             self.report({"WARNING"}, "Bake cancelled: nothing was changed")
-            return {"CANCELLED"}
-        except Exception as e:  # a bug: the scene was restored, say so plainly
-            traceback.print_exc()
+        else:  # a bug: the scene was restored, say so plainly
+            traceback.print_exception(type(e), e, e.__traceback__)
             self.report({"ERROR"}, f"Bake failed and nothing was changed: {e!r} (details "
                         "in the system console; please report it)")
-            return {"CANCELLED"}
-        finally:
-            progress.end()
+        return {"CANCELLED"}
+
+    def _done(self, result, warnings) -> set:
         for w in warnings + result.warnings:
             self.report({"WARNING"}, w)
         self.report({"INFO"}, result.message())
         return {"FINISHED"}
+
+    def execute(self, context):
+        """Synchronous bake (scripts, headless, redo)."""
+        progress = _Progress(context, "Baking LifeFish")
+        try:
+            objs, warnings = self._targets(context)
+            result = bake.bake(context.scene, objs, progress=progress)
+        except Exception as e:
+            return self._failed(e)
+        finally:
+            progress.end()
+        return self._done(result, warnings)
+
+    def invoke(self, context, event):
+        """Interactive bake: simulate in a thread, Esc cancels, keys written in chunks."""
+        if bpy.app.background or context.window is None:
+            return self.execute(context)
+        try:
+            objs, warnings = self._targets(context)
+            self._job = bake.BakeJob(context.scene, objs, warnings)
+            self._job.start(threaded=True)
+        except Exception as e:
+            return self._failed(e)
+        self._progress = _Progress(context, "Baking LifeFish")
+        self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC" and event.value == "PRESS":
+            job.cancel()
+        elif event.type != "TIMER":
+            return {"RUNNING_MODAL"}  # the scene must not change under the bake
+        state = job.update(budget=0.05)
+        if state in ("simulating", "writing", "planned"):
+            self._progress(job.fraction, " (Esc to cancel)" if not job.cancelled
+                           else " (cancelling)")
+            return {"RUNNING_MODAL"}
+        self._finish(context)
+        if state == "done":
+            return self._done(job.result, [])
+        if state == "cancelled":
+            self.report({"WARNING"}, "Bake cancelled: nothing was changed")
+            return {"CANCELLED"}
+        return self._failed(job.error)
+
+    def _finish(self, context) -> None:
+        context.window_manager.event_timer_remove(self._timer)
+        self._progress.end()
+
+    def cancel(self, context):
+        """Blender tears the operator down (file closed, window gone): undo the bake."""
+        self._job.abort()
+        self._finish(context)
 
 
 class LIFEFISH_OT_clear_bake(Operator):
@@ -219,6 +276,7 @@ def _duplicate(tmpl):
     new.animation_data_clear()
     lf = new.lifefish
     lf.baked, lf.baked_fin_bone, lf.baked_fin_index, lf.created_action = False, "", -1, False
+    lf.baked_bones = ""
     for coll in tmpl.users_collection:
         coll.objects.link(new)
     for child in tmpl.children:

@@ -5,6 +5,7 @@ and tooltips have one source of truth.
 """
 
 import math
+from functools import lru_cache
 
 import bpy
 import numpy as np
@@ -96,6 +97,7 @@ LIFEFISH_PG_params = type("LIFEFISH_PG_params", (PropertyGroup,), {
     "__doc__": "All parameters of one virtual fish"})
 
 
+@lru_cache(maxsize=4096)
 def _exact(value: float) -> float:
     """The decimal a single-precision property holds (0.004, not 0.004000000189989805)."""
     return float(str(np.float32(value)))
@@ -182,6 +184,13 @@ class LIFEFISH_PG_fish(PropertyGroup):
     rest_axis_angle: FloatVectorProperty(size=4, default=(0, 0, 1, 0),
                                          options={"HIDDEN"})
     rest_bone_euler: FloatVectorProperty(size=3, options={"HIDDEN"})
+    # Body bones (spine, head, pectoral) of the last bake: a JSON list of
+    # {bone, index, mode, euler, quaternion, axis_angle}; empty in older files.
+    baked_bones: StringProperty(default="", options={"HIDDEN"})
+
+
+def _obstacles_chosen(self, context):
+    self.obstacles_chosen = True
 
 
 class LIFEFISH_PG_scene(PropertyGroup):
@@ -193,6 +202,21 @@ class LIFEFISH_PG_scene(PropertyGroup):
     food: PointerProperty(name="Food", type=bpy.types.Collection,
                           description="Objects in this collection are food; animated "
                                       "food is followed frame by frame")
+    obstacles: PointerProperty(
+        name="Obstacles", type=bpy.types.Collection, update=_obstacles_chosen,
+        description="Meshes in this collection (rocks, plants, decorations) are seen and "
+                    "avoided; fish never pass through them. Unset: the collection named "
+                    "'Obstacles', if any, until you choose (or clear) one here")
+    obstacles_chosen: BoolProperty(default=False, options={"HIDDEN"},
+                                   description="The obstacle collection was chosen by hand")
+    predator: PointerProperty(
+        name="Predator", type=bpy.types.Object,
+        description="Any object, animated or not: fish that come within its Startle "
+                    "Distance flee with a fast-start burst, then calm down")
+    goal: PointerProperty(
+        name="Goal", type=bpy.types.Object,
+        description="Any object the school drifts toward (followed frame by frame when "
+                    "animated); a curve: the goal travels along it over the baked range")
     use_frame_range: BoolProperty(name="Custom Range", default=False,
                                   description="Bake a custom frame range instead of the "
                                               "scene's")

@@ -37,6 +37,12 @@ class LIFEFISH_PT_scene(_Sidebar, Panel):
         col.use_property_decorate = False
         col.prop(st, "tank")
         col.prop(st, "food")
+        col.prop(st, "obstacles")
+        if st.obstacles is None and not st.obstacles_chosen and \
+                bpy.data.collections.get("Obstacles") is not None:
+            col.label(text="Using collection 'Obstacles'", icon="INFO")
+        col.prop(st, "predator")
+        col.prop(st, "goal")
         col.prop(st, "use_frame_range")
         sub = col.column(align=True)
         if st.use_frame_range:

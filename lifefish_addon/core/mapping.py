@@ -172,3 +172,80 @@ def to_metres(matrix: np.ndarray, unit_scale: float) -> np.ndarray:
     """A Blender-unit world matrix expressed in metres (scene unit scale applied)."""
     s = np.diag([unit_scale, unit_scale, unit_scale, 1.0])
     return s @ np.asarray(matrix, float)
+
+
+def spine_columns(count: int, columns: int = 3) -> list[int]:
+    """Which of the simulator's ``columns`` spine angles each of ``count`` bones gets.
+
+    Bones are front to rear; with fewer bones than columns each takes the column at
+    its place along the body (one bone: the middle one; two: front and rear).
+    """
+    return [min(columns - 1, int((j + 0.5) * columns / count)) for j in range(count)] \
+        if count <= columns else list(range(columns))
+
+
+def yaw_axis(bone_matrix: np.ndarray, forward: str = "POS_X",
+             up: str = "POS_Z") -> tuple[int, float]:
+    """Bone-local Euler index and sign for a yaw: a positive angle turns the bone
+    counter-clockwise seen from above (about the model's up axis; the nose to the left).
+
+    The axis is the bone's X or Z (never its length axis Y) best aligned with up.
+    """
+    b = np.asarray(bone_matrix, float)[:3, :3]
+    b = b / np.linalg.norm(b, axis=0)
+    upv = model_basis(forward, up)[:, 2]
+    index = max((0, 2), key=lambda i: abs(upv @ b[:, i]))
+    return index, float(np.sign(upv @ b[:, index])) or 1.0
+
+
+def pectoral_axis(bone_matrix: np.ndarray, forward: str = "POS_X", up: str = "POS_Z",
+                  side: int = 1) -> tuple[int, float]:
+    """Bone-local Euler index and sign that spread a pectoral fin away from the body.
+
+    ``side`` is +1 for the left fin, -1 for the right. Of the bone's X and Z axes (its
+    length axis Y only twists the fin) the one whose rotation moves the tip most
+    sideways is used, signed so that a positive angle moves the tip outward, away from
+    the body's mid-plane.
+    """
+    b = np.asarray(bone_matrix, float)[:3, :3]
+    b = b / np.linalg.norm(b, axis=0)
+    left = model_basis(forward, up)[:, 1]
+    swing = {i: np.cross(b[:, i], b[:, 1]) @ left for i in (0, 2)}
+    index = max(swing, key=lambda i: abs(swing[i]))
+    return index, float(np.sign(swing[index] * side)) or 1.0
+
+
+def chain_order(edges: np.ndarray, count: int) -> np.ndarray:
+    """Vertex order along a chain of edges (a polyline), from one end.
+
+    Vertices not on the chain follow in index order; a closed loop starts at its
+    lowest vertex.
+    """
+    nbrs: list[list[int]] = [[] for _ in range(count)]
+    for a, b in np.asarray(edges, dtype=np.int64).reshape(-1, 2):
+        nbrs[a].append(int(b))
+        nbrs[b].append(int(a))
+    ends = [v for v in range(count) if len(nbrs[v]) == 1]
+    start = ends[0] if ends else 0
+    order, seen, prev, cur = [], set(), -1, start
+    while cur is not None and cur not in seen:
+        order.append(cur)
+        seen.add(cur)
+        nxt = [v for v in nbrs[cur] if v != prev and v not in seen]
+        prev, cur = cur, (nxt[0] if nxt else None)
+    order += [v for v in range(count) if v not in seen]
+    return np.array(order, dtype=np.int64)
+
+
+def polyline_positions(points: np.ndarray, fractions: np.ndarray) -> np.ndarray:
+    """Points (len(fractions), 3) at arc-length fractions 0..1 along a polyline."""
+    p = np.asarray(points, float).reshape(-1, 3)
+    u = np.clip(np.asarray(fractions, float), 0.0, 1.0)
+    if len(p) == 1:
+        return np.repeat(p, len(u), axis=0)
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= 0:
+        return np.repeat(p[:1], len(u), axis=0)
+    target = u * s[-1]
+    return np.stack([np.interp(target, s, p[:, a]) for a in range(3)], axis=1)

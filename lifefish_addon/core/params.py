@@ -237,7 +237,7 @@ class Body(_Group):
     wave_lag: float = p(0.6, 0.0, 3.14, "rad", "Wave Lag",
                         "Phase lag of the body wave from one spine bone to the next "
                         "toward the tail")
-    turn_bend: float = p(4.0, 0.0, 45.0, "deg/(rad/s)", "Turn Bend",
+    turn_bend: float = p(0.0, 0.0, 45.0, "deg/(rad/s)", "Turn Bend",
                          "How much the body curves into a turn per unit yaw rate")
     head_yaw: float = p(0.3, 0.0, 1.0, "", "Head Counter-Yaw",
                         "Head yaw against the tail, as a share of the front spine bend")

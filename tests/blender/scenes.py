@@ -127,3 +127,83 @@ def key_differences(a, b):
 
 def same_keys(a, b):
     return not key_differences(a, b)
+
+
+def body_fish(name="Body", location=(0, 0, 0.2), length=0.065, spine=3, pectorals=True,
+              extra=("dorsal_fin",), forward=(1, 0, 0)):
+    """A rig like the sample's: head, spine.001.., caudal_fin, pectoral_fin.L/.R."""
+    from mathutils import Vector
+
+    arm = bpy.data.armatures.new(name + "Rig")
+    obj = link(bpy.data.objects.new(name, arm))
+    obj.location = location
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    f = Vector(forward).normalized()
+    side = Vector((0, 0, 1)).cross(f)  # the fish's left
+    chain = ["head", *[f"spine.{k:03d}" for k in range(1, spine + 1)], "caudal_fin"]
+    xs = np.linspace(0.5, -0.5, len(chain) + 1) * length
+    prev = None
+    for nm, x0, x1 in zip(chain, xs, xs[1:]):
+        eb = arm.edit_bones.new(nm)
+        eb.head, eb.tail = f * x0, f * x1
+        eb.align_roll((0, 0, 1))
+        eb.parent, eb.use_connect = prev, prev is not None
+        prev = eb
+    anchor = arm.edit_bones[chain[1]]
+    if pectorals:
+        for s, nm in ((1, "pectoral_fin.L"), (-1, "pectoral_fin.R")):
+            eb = arm.edit_bones.new(nm)
+            eb.head = f * 0.2 * length + side * s * 0.08 * length
+            eb.tail = eb.head - f * 0.12 * length + side * s * 0.05 * length \
+                - Vector((0, 0, 0.02 * length))
+            eb.align_roll((0, 0, 1))
+            eb.parent = anchor
+    for nm in extra:
+        eb = arm.edit_bones.new(nm)
+        eb.head = f * 0.1 * length + Vector((0, 0, 0.1 * length))
+        eb.tail = eb.head + Vector((0, 0, 0.1 * length)) - f * 0.1 * length
+        eb.parent = anchor
+    bpy.ops.object.mode_set(mode="OBJECT")
+    obj.lifefish.enabled = True
+    return obj
+
+
+def load_preset(lf, obj, name="sapphire_devil", **changes):
+    """Load a shipped preset into a fish, then set 'group.name' values."""
+    lf.props.set_params(obj.lifefish.params, lf.params.load_preset(name))
+    obj.lifefish.preset = name
+    for key, value in changes.items():
+        group, field = key.split("__")
+        setattr(getattr(obj.lifefish.params, group), field, value)
+
+
+def sphere(name="Rock", location=(0, 0, 0.225), radius=0.08, collection="Obstacles"):
+    """A closed UV-sphere mesh in a collection (made if missing)."""
+    import bmesh
+
+    bm = bmesh.new()
+    bmesh.ops.create_uvsphere(bm, u_segments=32, v_segments=16, radius=radius)
+    me = bpy.data.meshes.new(name)
+    bm.to_mesh(me)
+    bm.free()
+    obj = bpy.data.objects.new(name, me)
+    coll = bpy.data.collections.get(collection)
+    if coll is None:
+        coll = bpy.data.collections.new(collection)
+        bpy.context.scene.collection.children.link(coll)
+    coll.objects.link(obj)
+    obj.location = location
+    return obj
+
+
+def channel(obj, path, index):
+    """Values (T,) of a channel, or None."""
+    fv = fcurve_values(obj, path, index)
+    return None if fv is None else fv[1]
+
+
+def locations(objs):
+    """Baked world locations (T, N, 3) of unparented fish, from their keys."""
+    return np.stack([np.stack([channel(o, "location", k) for k in range(3)], -1)
+                     for o in objs], axis=1)

@@ -316,7 +316,7 @@ def test_failure_mid_bake_leaves_everything_as_before(lf, monkeypatch, baked_bef
 
     def flaky(*a, **k):
         calls.append(a[1])
-        if len(calls) == 17:  # the third fish's first channel (8 per fish)
+        if len(calls) == 17:  # the second fish's last channel (9 per fish: + spine.001)
             raise OSError("disk on fire")
         return real(*a, **k)
 
