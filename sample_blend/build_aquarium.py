@@ -91,6 +91,20 @@ def shadow_transparent(mat):
     links.new(bsdf.outputs["BSDF"], mix.inputs[1])
     links.new(clear.outputs["BSDF"], mix.inputs[2])
     links.new(mix.outputs["Shader"], out.inputs["Surface"])
+    # EEVEE has no cheap refraction: give it its own output, a tinted see-through
+    # surface with a faint gloss, so the fish behind the glass stay visible.
+    out.target = "CYCLES"
+    eevee_out = nodes.new("ShaderNodeOutputMaterial")
+    eevee_out.target = "EEVEE"
+    tint = nodes.new("ShaderNodeBsdfTransparent")
+    tint.inputs["Color"].default_value = bsdf.inputs["Base Color"].default_value
+    gloss = nodes.new("ShaderNodeBsdfGlossy")
+    gloss.inputs["Roughness"].default_value = 0.05
+    veil = nodes.new("ShaderNodeMixShader")
+    veil.inputs["Fac"].default_value = 0.08
+    links.new(tint.outputs["BSDF"], veil.inputs[1])
+    links.new(gloss.outputs["BSDF"], veil.inputs[2])
+    links.new(veil.outputs["Shader"], eevee_out.inputs["Surface"])
     if hasattr(mat, "surface_render_method"):
         mat.surface_render_method = "BLENDED"
     return mat

@@ -88,13 +88,22 @@ def eevee_engine() -> str:
     return "BLENDER_EEVEE_NEXT" if bpy.app.version < (5, 0, 0) else "BLENDER_EEVEE"
 
 
+def _oidn() -> bool:
+    """True when this Cycles build has OpenImageDenoise (then low-sample renders are clean)."""
+    try:
+        import _cycles
+    except ImportError:
+        return False
+    return bool(getattr(_cycles, "with_openimagedenoise", False))
+
+
 def _engine(scene, name: str, samples: int) -> str:
     name = name.upper()
     if name == "CYCLES":
         scene.render.engine = "CYCLES"
         scene.cycles.device = "CPU"
         scene.cycles.samples = samples
-        scene.cycles.use_denoising = False
+        scene.cycles.use_denoising = _oidn()
         return "cycles"
     if name.startswith("EEVEE") or name.startswith("BLENDER_EEVEE"):
         scene.render.engine = eevee_engine()
