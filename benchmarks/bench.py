@@ -182,16 +182,17 @@ def markdown(rows: list[dict]) -> str:
             lines.append(f"| sim | {r['fish']} | {r['seconds']:g} | {r['time_s']:.2f} | "
                          f"{r['fish_steps_per_s']:.3g} | {r['us_per_fish_step']:.3g} | "
                          f"{r['peak_mb']:.0f} |")
-    lines += ["", "| bake | fish | seconds | keys | simulate | map | write | total (s) | "
+    lines += ["", "| bake | fish | seconds | keys | plan | simulate | map | write | total (s) | "
               "raw foreach_set (s) | keyframe_insert (s) | speed-up | total/raw | peak MB |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if r.get("case") == "bake" and "error" not in r:
             ref = (f"{r['raw_foreach_set_s']:.2f} | {r['keyframe_insert_s']:.1f} | "
                    f"{r['speedup_vs_keyframe_insert']:.0f}x | {r['bake_over_raw']:.2f} |"
                    if "raw_foreach_set_s" in r else "- | - | - | - |")
             lines.append(f"| bake | {r['fish']} | {r['seconds']:g} | {r['keys']:,} | "
-                         f"{r['simulate_s']:.2f} | {r['map_s']:.2f} | {r['write_s']:.2f} | "
+                         f"{r['plan_s']:.2f} | {r['simulate_s']:.2f} | {r['map_s']:.2f} | "
+                         f"{r['write_s']:.2f} | "
                          f"{r['total_s']:.2f} | {ref} {r['peak_mb']:.0f} |")
     for r in rows:
         if "error" in r:
@@ -202,6 +203,7 @@ def markdown(rows: list[dict]) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", nargs="+", help=argparse.SUPPRESS)
+    ap.add_argument("--from-log", help="rebuild the table from a previous run's JSON lines")
     ap.add_argument("--sim-only", action="store_true", help="skip the bake cases")
     ap.add_argument("--markdown", help="also write the table to this file")
     ap.add_argument("--readme", action="store_true",
@@ -213,10 +215,13 @@ def main() -> int:
         print(json.dumps(r))
         return 0
     rows = []
-    for n, s in SIM_CASES:
+    if args.from_log:
+        rows = [json.loads(line) for line in Path(args.from_log).read_text().splitlines()
+                if line.startswith("{")]
+    for n, s in [] if args.from_log else SIM_CASES:
         rows.append(_run_case(["sim", str(n), str(s)]))
         print(json.dumps(rows[-1]), flush=True)
-    if not args.sim_only:
+    if not (args.sim_only or args.from_log):
         for n, s in BAKE_CASES:
             rows.append(_run_case(["bake", str(n), str(s)]))
             print(json.dumps(rows[-1]), flush=True)
