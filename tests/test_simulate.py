@@ -237,3 +237,12 @@ def test_property_valid_params_stay_physical(force, a_phi, a_theta, radius, max_
     assert np.all(res.angular_speed <= max_w + 1e-9)
     assert np.allclose(np.linalg.norm(res.quaternion, axis=2), 1.0)
     assert np.all(np.abs(TANK.to_local(res.position)) <= TANK.size / 2)
+
+
+def test_bad_start_pose_is_a_clear_error():
+    with pytest.raises(ParamError, match="initial positions must be finite"):
+        run(n=1, initial_position=[[math.nan, 0, 0]])
+    with pytest.raises(ParamError, match="initial yaw: need"):
+        run(n=2, initial_yaw=[0.0])
+    with pytest.raises(ParamError, match="initial pitch must be finite"):
+        run(n=1, initial_pitch=[math.inf])

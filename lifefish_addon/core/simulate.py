@@ -304,6 +304,41 @@ def _aim(direction, share, att, lead, max_steer):
             share * np.minimum(np.maximum(e_pitch, -max_steer), max_steer))
 
 
+def _floats(value, shape: tuple, what: str) -> np.ndarray:
+    """A finite float array of the given shape, or a ParamError naming ``what``."""
+    try:
+        a = np.array(value, dtype=np.float64).reshape(shape)
+    except (TypeError, ValueError):
+        raise ParamError(f"{what}: need {shape} numbers, one row per fish") from None
+    if not np.all(np.isfinite(a)):
+        raise ParamError(f"{what} must be finite numbers")
+    return a
+
+
+def _start_pose(keys, tank: Tank, margin, initial_position, initial_yaw, initial_pitch):
+    """Start positions, headings and pitches: the given ones (checked) or drawn per fish."""
+    n = len(keys)
+    lim = tank.size / 2.0 - margin[:, None]
+    R, centre = tank.matrix[:3, :3], tank.matrix[:3, 3]
+    if initial_position is None:
+        u3 = np.stack([rng.symmetric(keys, _INIT_COUNTER, k) for k in range(3)], axis=1)
+        pos = centre + (u3 * lim * 0.8) @ R.T
+    else:
+        pos = _floats(initial_position, (n, 3), "initial positions")
+        local = tank.to_local(pos)
+        out = np.any(np.abs(local) > tank.size / 2.0 + 1e-9, axis=1)
+        if np.any(out):
+            i = int(np.argmax(out))
+            raise ParamError(f"fish {i} starts outside the tank at "
+                             f"{np.round(pos[i], 4).tolist()}: move it inside the tank object")
+        pos = centre + np.clip(local, -lim, lim) @ R.T
+    yaw = (rng.symmetric(keys, _INIT_COUNTER, 3) * math.pi if initial_yaw is None
+           else _floats(initial_yaw, (n,), "initial yaw"))
+    pitch = np.zeros(n) if initial_pitch is None else _floats(initial_pitch, (n,),
+                                                               "initial pitch")
+    return pos, yaw, pitch
+
+
 def _sample_plan(fps: float, n_frames: int, rate: float):
     """Internal step index and fraction for each output sample (exact for shared times)."""
     t = np.arange(n_frames, dtype=np.float64) / fps
@@ -345,24 +380,8 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     centre = tank.matrix[:3, 3]
 
     # ---- initial state -------------------------------------------------------------
-    if initial_position is None:
-        u3 = np.stack([rng.symmetric(keys, _INIT_COUNTER, k) for k in range(3)], axis=1)
-        pos = centre + (u3 * (half - margin[:, None]) * 0.8) @ R.T
-    else:
-        pos = np.array(initial_position, dtype=np.float64).reshape(n, 3)
-        local = tank.to_local(pos)
-        out = np.any(np.abs(local) > half + 1e-9, axis=1)
-        if not np.all(np.isfinite(pos)):
-            raise ParamError("initial positions must be finite numbers")
-        if np.any(out):
-            i = int(np.argmax(out))
-            raise ParamError(f"fish {i} starts outside the tank at {np.round(pos[i], 4).tolist()}"
-                             ": move it inside the tank object")
-        pos = centre + np.clip(local, -(half - margin[:, None]), half - margin[:, None]) @ R.T
-    yaw = (rng.symmetric(keys, _INIT_COUNTER, 3) * math.pi if initial_yaw is None
-           else np.array(initial_yaw, dtype=np.float64).reshape(n))
-    pitch = (np.zeros(n) if initial_pitch is None
-             else np.array(initial_pitch, dtype=np.float64).reshape(n))
+    pos, yaw, pitch = _start_pose(keys, tank, margin, initial_position, initial_yaw,
+                                  initial_pitch)
     max_pitch = P["max_pitch"] * DEG
     pitch = np.clip(pitch, -max_pitch, max_pitch)
     speed = 0.3 * P["max_speed"] * rng.uniform(keys, _INIT_COUNTER, 4)
