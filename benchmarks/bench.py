@@ -112,6 +112,10 @@ def case_bake(n: int, seconds: float, reference: bool) -> dict:
            "plan_s": t1 - t0, "simulate_s": t2 - t1, "map_s": t3 - t2, "write_s": t4 - t3,
            "total_s": t4 - t0, "peak_mb": _peak_mb()}
     if reference:
+        # The animator's loop: bake again over the existing bake (replaces its keys).
+        t_re = time.perf_counter()
+        bake.bake(scene, fish)
+        out["rebake_s"] = time.perf_counter() - t_re
         frames = p.frames
         # Raw bulk writes of the same arrays on fresh objects: the floor for any bake.
         raw_objs = [bpy.data.objects.new(f"Raw.{i}", o.data) for i, o in enumerate(fish)]
@@ -183,13 +187,15 @@ def markdown(rows: list[dict]) -> str:
                          f"{r['fish_steps_per_s']:.3g} | {r['us_per_fish_step']:.3g} | "
                          f"{r['peak_mb']:.0f} |")
     lines += ["", "| bake | fish | seconds | keys | plan | simulate | map | write | total (s) | "
-              "raw foreach_set (s) | keyframe_insert (s) | speed-up | total/raw | peak MB |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "re-bake (s) | raw foreach_set (s) | keyframe_insert (s) | speed-up | total/raw "
+              "| peak MB |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if r.get("case") == "bake" and "error" not in r:
-            ref = (f"{r['raw_foreach_set_s']:.2f} | {r['keyframe_insert_s']:.1f} | "
+            ref = (f"{r['rebake_s']:.2f} | {r['raw_foreach_set_s']:.2f} | "
+                   f"{r['keyframe_insert_s']:.1f} | "
                    f"{r['speedup_vs_keyframe_insert']:.0f}x | {r['bake_over_raw']:.2f} |"
-                   if "raw_foreach_set_s" in r else "- | - | - | - |")
+                   if "rebake_s" in r else "- | - | - | - | - |")
             lines.append(f"| bake | {r['fish']} | {r['seconds']:g} | {r['keys']:,} | "
                          f"{r['plan_s']:.2f} | {r['simulate_s']:.2f} | {r['map_s']:.2f} | "
                          f"{r['write_s']:.2f} | "
