@@ -60,7 +60,7 @@ class Selection(_Group):
     decision_interval: float = p(0.25, 0.005, 10.0, "s", "Decision Interval",
                                  "Time between two module selections of the Markov chain")
     free_matrix: tuple = matrix(_FREE, "Free Swimming",
-                                "Transition probabilities p(next | current) in free swimming")
+                                "Transition probabilities p(next given current) in free swimming")
     target_matrix: tuple = matrix(_TARGET, "Target-Oriented",
                                   "Transition probabilities while a wall or food is "
                                   "remembered (target-oriented swimming)")
