@@ -42,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--seconds", type=float, default=60.0, help="duration in seconds")
     s.add_argument("--fps", type=float, default=24.0, help="output frames per second")
     s.add_argument("--seed", type=int, default=0, help="random seed")
-    s.add_argument("--dt", type=float, default=1 / 60, help="simulation step in seconds")
+    s.add_argument("--dt", type=float, default=SimConfig.dt, help="simulation step in seconds")
     s.add_argument("--tank", default="0.9,0.45,0.45",
                    help="tank inner size X,Y,Z in metres (centred at the origin)")
     s.add_argument("--food", action="append", default=[], metavar="X,Y,Z",
@@ -147,12 +147,11 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; errors print one line and return 2."""
     try:
         args = _parser().parse_args(argv)
-        if args.command in ("bake", "render"):
-            try:
-                return COMMANDS[args.command](args)
-            except _bake_error() as e:
-                raise CliError(str(e)) from None
-        return COMMANDS[args.command](args)
+        scene_errors = (_bake_error(),) if args.command in ("bake", "render") else ()
+        try:
+            return COMMANDS[args.command](args)
+        except scene_errors as e:
+            raise CliError(str(e)) from None
     except (CliError, ParamError) as e:
         print(f"lifefish: error: {e}", file=sys.stderr)
         return 2

@@ -22,6 +22,7 @@ from bpy.props import (
 from bpy.types import PropertyGroup
 
 from ..core.params import GROUPS, MODULES, FishParams, param_table
+from ..core.simulate import SimConfig
 
 AXIS_ITEMS = [
     ("POS_X", "+X", "The model's +X axis"), ("NEG_X", "-X", "The model's -X axis"),
@@ -224,7 +225,8 @@ class LIFEFISH_PG_scene(PropertyGroup):
     frame_end: IntProperty(name="End", default=250, description="Last baked frame")
     seed: IntProperty(name="Seed", default=0, min=0,
                       description="Scene random seed: the same seed gives the same motion")
-    sim_rate: IntProperty(name="Steps per Second", default=60, min=10, max=10000,
+    sim_rate: IntProperty(name="Steps per Second", default=round(1 / SimConfig.dt), min=10,
+                          max=10000,
                           description="The simulator's fixed integration rate: the step "
                                       "is 1/rate seconds, independent of the frame rate "
                                       "(kept as a whole rate so the step is exact)")
