@@ -43,6 +43,8 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--fps", type=float, default=24.0, help="output frames per second")
     s.add_argument("--seed", type=int, default=0, help="random seed")
     s.add_argument("--dt", type=float, default=SimConfig.dt, help="simulation step in seconds")
+    s.add_argument("--sense-interval", type=float, default=SimConfig.sense_interval,
+                   help="seconds between two looks of the senses (0: every step)")
     s.add_argument("--tank", default="0.9,0.45,0.45",
                    help="tank inner size X,Y,Z in metres (centred at the origin)")
     s.add_argument("--food", action="append", default=[], metavar="X,Y,Z",
@@ -82,7 +84,8 @@ def cmd_simulate(args) -> int:
     params = load_preset(args.preset)
     cfg = SimConfig(tank=tank, fps=args.fps, n_frames=int(math.floor(args.seconds * args.fps
                                                                      + 1e-9)) + 1,
-                    seed=args.seed, dt=args.dt, food=food)
+                    seed=args.seed, dt=args.dt, sense_interval=args.sense_interval,
+                    food=food)
     res = simulate([params] * args.fish, cfg)
     res.save_npz(args.out)
     print(f"wrote {args.out}: {args.fish} fish, {len(res.time)} frames at {args.fps:g} fps, "

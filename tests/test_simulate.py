@@ -20,7 +20,8 @@ def run(preset="sapphire_devil", n=3, seconds=10.0, fps=24.0, seed=0, **kw):
     fp = load_preset(preset) if isinstance(preset, str) else preset
     cfg = SimConfig(tank=kw.pop("tank", TANK), fps=fps,
                     n_frames=int(math.floor(seconds * fps + 1e-9)) + 1, seed=seed,
-                    food=kw.pop("food", None), dt=kw.pop("dt", 1 / 60))
+                    food=kw.pop("food", None), dt=kw.pop("dt", 1 / 60),
+                    sense_interval=kw.pop("sense_interval", 0.0))
     return simulate([fp] * n, cfg, **kw)
 
 
@@ -246,3 +247,25 @@ def test_bad_start_pose_is_a_clear_error():
         run(n=2, initial_yaw=[0.0])
     with pytest.raises(ParamError, match="initial pitch must be finite"):
         run(n=1, initial_pitch=[math.inf])
+
+
+def test_sensing_interval_keeps_the_motion_and_still_eats():
+    """Looking every 50 ms instead of every step: same kind of motion, food still eaten."""
+    stats = []
+    for interval in (0.0, 0.05):
+        res = run("sapphire_devil", n=20, seconds=30, sense_interval=interval)
+        steps = 30 * 60 + 1
+        stats.append((res.speed.mean(), res.angular_speed.mean(),
+                      res.contained_count.sum() / (20 * steps)))
+    (u0, w0, c0), (u1, w1, c1) = stats
+    assert abs(u1 - u0) < 0.05 * u0
+    assert abs(w1 - w0) < 0.10 * w0
+    assert c0 < 0.01 and c1 < 0.01
+    eaten = 0
+    for seed in range(10):
+        food = Food(np.zeros(1), np.array([[-0.1, 0.02, 0.22]]))
+        res = run("sapphire_devil", n=1, seconds=10, seed=seed, food=food,
+                  initial_position=[[-0.2, 0.0, 0.2]], initial_yaw=[0.0],
+                  sense_interval=0.1)
+        eaten += bool(np.isfinite(res.food_eaten_time[0]))
+    assert eaten >= 7

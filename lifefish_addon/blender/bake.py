@@ -90,6 +90,8 @@ class Plan:
     sdf_spacing: float = 0.0  # m, the obstacle grid spacing used (0: no obstacles)
     seed: int = 0  # the scene seed
     dt: float = 1.0 / 60.0  # the simulation step (s)
+    sense_interval: float = 0.05  # s between two looks of the senses
+    interpolation: str = "BEZIER"  # of the baked keys
 
 
 def plan(scene, objects) -> Plan:
@@ -199,7 +201,8 @@ def plan(scene, objects) -> Plan:
                             "School, which places fish inside the tank)")
     return Plan(scene, jobs, frames, fps, us, tank, food, warnings, obstacles=grid,
                 predator=pred, goal=goal_pts, sdf_spacing=spacing, seed=int(st.seed),
-                dt=1.0 / st.sim_rate)
+                dt=1.0 / st.sim_rate, sense_interval=st.sense_interval / 1000.0,
+                interpolation=st.key_interpolation)
 
 
 # --- simulating and mapping ----------------------------------------------------------
@@ -219,7 +222,8 @@ def simulate_plan(plan: Plan, progress=None):
         m[:3, :3] @ mapping.axis_vector(j.forward)) for m, j in zip(starts, plan.jobs)))
     try:
         cfg = SimConfig(tank=plan.tank, fps=plan.fps, n_frames=len(plan.frames),
-                        seed=plan.seed, dt=plan.dt, food=plan.food,
+                        seed=plan.seed, dt=plan.dt, sense_interval=plan.sense_interval,
+                        food=plan.food,
                         obstacles=plan.obstacles, predator=plan.predator, goal=plan.goal)
         return simulate([j.params for j in plan.jobs], cfg,
                         fish_seeds=[j.seed for j in plan.jobs], initial_position=init_pos,

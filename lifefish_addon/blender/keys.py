@@ -5,10 +5,11 @@ Euler component of each baked pose bone) and, on them, only the keys inside the 
 frame range. Writing replaces those keys in bulk (``foreach_set``) and keeps every other
 key; ``snapshot``/``restore`` make a multi-object write all or nothing.
 
-Cost: a channel without keys to keep is written with ``add`` plus four bulk sets (co,
-interpolation and the easing constants) and one ``update``; only a channel that carries
-user keys outside the baked range is read and rewritten in full. A snapshot is one C-level
-copy of the object's action (``Action.copy``), read back only if the write fails.
+Cost: a channel without keys to keep is written with ``add``, bulk sets of co and the
+easing constants (and of the interpolation, for linear keys) and one ``update``; only a
+channel that carries user keys outside the baked range is read and rewritten in full.
+A snapshot is one C-level copy of the object's action (``Action.copy``), read back only
+if the write fails.
 """
 
 from __future__ import annotations
@@ -105,8 +106,9 @@ def write_keys(fc, data: dict[str, np.ndarray], update: bool = True) -> None:
         fc.update()
 
 
-def _new_keys(frames: np.ndarray, values: np.ndarray, template: dict) -> dict:
-    """Key data for new linear keys, other attributes as Blender's defaults."""
+def _new_keys(frames: np.ndarray, values: np.ndarray, template: dict,
+              interpolation: str = "BEZIER") -> dict:
+    """Key data for new keys, other attributes as Blender's defaults."""
     n = len(frames)
     co = np.column_stack([frames, values]).astype(np.float32)
     out = {}
@@ -117,7 +119,7 @@ def _new_keys(frames: np.ndarray, values: np.ndarray, template: dict) -> dict:
     out["co"] = co
     out["handle_left"] = co.copy()
     out["handle_right"] = co.copy()
-    out["interpolation"] = np.full(n, _enum_value("interpolation", "LINEAR"), np.int32)
+    out["interpolation"] = np.full(n, _enum_value("interpolation", interpolation), np.int32)
     return out
 
 
@@ -128,7 +130,7 @@ def _default_key() -> dict:
     """The attributes of a key made by ``keyframe_points.add`` and the fast writer.
 
     That is Blender's ``keyframe_insert`` key (selected, auto-clamped handles, the
-    easing constants of a new key) with linear interpolation.
+    easing constants of a new key).
     """
     if not _DEFAULTS:
         defaults = {"easing": "AUTO", "handle_left_type": "AUTO_CLAMPED",
@@ -162,7 +164,7 @@ def _constant(name: str, n: int) -> np.ndarray:
     """A cached (n,) array of one key attribute's value for new keys."""
     a = _CONST.get((name, n))
     if a is None:
-        if name == "interpolation":
+        if name == "interpolation":  # linear: the one interpolation ``add`` does not give
             a = np.full(n, _enum_value("interpolation", "LINEAR"), np.int32)
         else:
             a = np.full(n, _default_key()[name], np.float32)
@@ -170,8 +172,12 @@ def _constant(name: str, n: int) -> np.ndarray:
     return a
 
 
-def _write_fast(fc, frames: np.ndarray, values: np.ndarray) -> None:
-    """Key an empty F-curve: add, bulk-set co, interpolation and easing, update once."""
+def _write_fast(fc, frames: np.ndarray, values: np.ndarray, interpolation: str) -> None:
+    """Key an empty F-curve: add, bulk-set co and the easing constants, update once.
+
+    ``add`` makes Bezier keys with auto-clamped handles (``update`` places the handles);
+    linear keys cost one more bulk set.
+    """
     n = len(frames)
     kp = fc.keyframe_points
     kp.add(n)
@@ -179,18 +185,21 @@ def _write_fast(fc, frames: np.ndarray, values: np.ndarray) -> None:
     co[0::2] = frames
     co[1::2] = values
     kp.foreach_set("co", co)
-    for name in ("interpolation", "back", "amplitude", "period"):
+    for name in ("back", "amplitude", "period"):
         kp.foreach_set(name, _constant(name, n))
+    if interpolation == "LINEAR":
+        kp.foreach_set("interpolation", _constant("interpolation", n))
     fc.update()  # sorts nothing (frames ascend) and computes the auto handles
 
 
 def write_channel(obj, path: str, index: int, frames: np.ndarray, values: np.ndarray,
-                  replace_ranges=(), group: str | None = None, curves=None) -> None:
-    """Key ``values`` at ``frames`` (linear), replacing the old keys in those frames.
+                  replace_ranges=(), group: str | None = None, curves=None,
+                  interpolation: str = "BEZIER") -> None:
+    """Key ``values`` at ``frames``, replacing the old keys in those frames.
 
     Keys of the channel outside ``frames`` and outside every (lo, hi) of
-    ``replace_ranges`` are kept exactly. ``curves``: the object's F-curve collection,
-    when the caller already has it.
+    ``replace_ranges`` are kept exactly. ``interpolation``: 'BEZIER' or 'LINEAR'.
+    ``curves``: the object's F-curve collection, when the caller already has it.
     """
     frames = np.asarray(frames, dtype=np.float64)
     values = np.asarray(values, dtype=np.float64)
@@ -198,7 +207,7 @@ def write_channel(obj, path: str, index: int, frames: np.ndarray, values: np.nda
         curves = channelbag_fcurves(obj, create=True)
     fc = curves.find(path, index=index)
     if fc is None:
-        _write_fast(_new_fcurve(curves, path, index, group), frames, values)
+        _write_fast(_new_fcurve(curves, path, index, group), frames, values, interpolation)
         return
     kp = fc.keyframe_points
     n_old = len(kp)
@@ -207,14 +216,14 @@ def write_channel(obj, path: str, index: int, frames: np.ndarray, values: np.nda
         first, last = fc.range()
         if any(lo - 1e-3 <= first and last <= hi + 1e-3 for lo, hi in ranges):
             kp.clear()  # every old key is in a replaced range: nothing to read
-            _write_fast(fc, frames, values)
+            _write_fast(fc, frames, values, interpolation)
             return
         co = np.empty(2 * n_old, dtype=np.float32)
         kp.foreach_get("co", co)
         keep = _outside(co[0::2], ranges)
         if keep.any():  # user keys to keep: merge them with the new ones in full
             old = read_keys(fc)
-            new = _new_keys(frames, values, _default_key())
+            new = _new_keys(frames, values, _default_key(), interpolation)
             merged = {k: np.concatenate([old[k][keep], new[k]]) for k in new}
             order = np.argsort(merged["co"][:, 0], kind="stable")
             merged = {k: v[order] for k, v in merged.items()}
@@ -229,7 +238,7 @@ def write_channel(obj, path: str, index: int, frames: np.ndarray, values: np.nda
                 kp.foreach_set(name, h.ravel())
             return
         kp.clear()
-    _write_fast(fc, frames, values)
+    _write_fast(fc, frames, values, interpolation)
 
 
 def remove_range(obj, path: str, index: int, lo: float, hi: float) -> bool:

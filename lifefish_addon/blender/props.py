@@ -230,6 +230,19 @@ class LIFEFISH_PG_scene(PropertyGroup):
                           description="The simulator's fixed integration rate: the step "
                                       "is 1/rate seconds, independent of the frame rate "
                                       "(kept as a whole rate so the step is exact)")
+    sense_interval: FloatProperty(
+        name="Sensing Interval", default=SimConfig.sense_interval * 1000.0, min=0.0,
+        max=1000.0, precision=0,
+        description="Milliseconds between two looks of each fish's senses (walls, "
+                    "obstacles, food, predator, neighbours, goal); steering and the "
+                    "physics still run every step. 0: every step")
+    key_interpolation: EnumProperty(
+        name="Keys", default="BEZIER",
+        items=(("BEZIER", "Bezier", "Smooth curves through the baked frames (Blender's "
+                "default for new keys; smooth motion blur)"),
+               ("LINEAR", "Linear", "Straight lines between the baked frames (slightly "
+                "slower to bake)")),
+        description="Interpolation of the baked keys between frames")
     school_count: IntProperty(name="Count", default=12, min=1, max=500,
                               description="How many fish Add School creates")
 

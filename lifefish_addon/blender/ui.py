@@ -55,6 +55,8 @@ class LIFEFISH_PT_scene(_Sidebar, Panel):
         col.prop(st, "seed")
         col.prop(st, "sim_rate")
         col.label(text=f"Step 1/{st.sim_rate} s = {1000 / st.sim_rate:.3g} ms")
+        col.prop(st, "sense_interval", text="Sensing Interval (ms)")
+        col.prop(st, "key_interpolation")
         row = layout.row(align=True)
         row.scale_y = 1.4
         row.operator("lifefish.bake", text="Bake School", icon="REC")

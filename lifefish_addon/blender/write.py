@@ -110,7 +110,8 @@ def _touched_bones(obj, job: FishJob) -> set:
     return names
 
 
-def _write_fish(job: FishJob, chans: dict, frames: np.ndarray) -> None:
+def _write_fish(job: FishJob, chans: dict, frames: np.ndarray,
+                interpolation: str = "BEZIER") -> None:
     obj, lf = job.obj, job.obj.lifefish
     old_owned = owned_channels(obj)
     old_range = [tuple(lf.baked_range)] if lf.baked else []
@@ -144,7 +145,7 @@ def _write_fish(job: FishJob, chans: dict, frames: np.ndarray) -> None:
         else:
             group = path.split('"')[1] if '"' in path else None
         keys.write_channel(obj, path, index, frames, values, replace_ranges=old_range,
-                           group=group, curves=curves)
+                           group=group, curves=curves, interpolation=interpolation)
     for path, index in old_owned:  # a bone channel of an earlier bake no longer baked
         if (path, index) not in chans:
             keys.remove_range(obj, path, index, *old_range[0])
@@ -201,7 +202,7 @@ class Writer:
             wanted = sorted(set(owned_channels(obj)) | set(chans))
             snap = keys.snapshot(obj, wanted)
             self.done.append((obj, snap, _save_state(obj, _touched_bones(obj, job))))
-            _write_fish(job, chans, self.plan.frames)
+            _write_fish(job, chans, self.plan.frames, self.plan.interpolation)
             self.next += 1
             if budget is not None and time.perf_counter() - t0 >= budget:
                 break

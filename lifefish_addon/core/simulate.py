@@ -26,6 +26,9 @@ ACCELERATE, GLIDE, CRUISE, BRAKE = range(4)
 FREE, TARGET = range(2)
 _VARIETY_COUNTER = 1 << 40  # counters reserved for per-fish variety factors
 _INIT_COUNTER = (1 << 40) + 64  # counters reserved for default initial states
+# Rows of the simulation state: yaw, pitch, fin phase and position (3) are interpolated
+# between steps when sampled; speed, turn rates, fear, module and mode are held.
+_ROWS, _LERP, _MODULE, _MODE = 12, 6, 10, 11
 
 
 class SimCancelled(Exception):
@@ -176,13 +179,20 @@ class SdfGrid:
 
 @dataclass(frozen=True)
 class SimConfig:
-    """The scene-level settings of one simulation run."""
+    """The scene-level settings of one simulation run.
+
+    ``dt`` is the integration step (s). ``sense_interval`` (s, 0: every step) is how
+    often the senses look (walls, obstacles, food, predator, neighbours, goal); the
+    steering, the physics, eating and the hard constraints run every step. Looking less
+    often is faster for big schools and reacts up to one interval later.
+    """
 
     tank: Tank
     fps: float = 24.0
     n_frames: int = 241
     seed: int = 0
     dt: float = 1.0 / 60.0
+    sense_interval: float = 0.0
     food: Points | None = None
     obstacles: SdfGrid | None = None
     predator: Points | None = None
@@ -196,7 +206,8 @@ class SimConfig:
                 raise ParamError(f"{name}: must be a {cls.__name__} or None")
         if not isinstance(self.tank, Tank):
             raise ParamError("tank: a Tank is required")
-        for name, lo, hi in (("fps", 1e-3, 1000.0), ("dt", 1e-4, 0.1)):
+        for name, lo, hi in (("fps", 1e-3, 1000.0), ("dt", 1e-4, 0.1),
+                             ("sense_interval", 0.0, 1.0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
                     math.isfinite(v) and lo <= v <= hi):
@@ -286,22 +297,34 @@ def body_quaternion(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray | float
     return np.stack(np.broadcast_arrays(w, x, y, z), axis=-1)
 
 
-def _aim(direction, share, att, lead, max_steer):
-    """phi and theta shifts toward a world direction, ``share`` (0..1) of the error.
+def _aim(direction, share, cos_a, sin_a, w, lead, max_steer, off) -> None:
+    """Shift phi and theta toward a world direction (3, n), ``share`` (0..1) of the error.
 
-    ``att`` is (cos yaw, sin yaw, cos pitch, sin pitch, yaw rate, pitch rate); the
-    error is reduced by the current turn rate times ``lead`` to damp overshoot.
+    ``cos_a``/``sin_a`` are the (yaw, pitch) cosines and sines, ``w`` the (yaw, pitch)
+    turn rates; the error is reduced by the turn rate times ``lead`` to damp overshoot.
+    ``off`` (theta offset, phi offset) is updated in place.
     """
-    cy, sy, cp, sp, w_yaw, w_pitch = att
-    dx, dy, dz = direction[:, 0], direction[:, 1], direction[:, 2]
+    cy, cp = cos_a
+    sy, sp = sin_a
+    dx, dy, dz = direction
     h = dx * cy + dy * sy
     d_fwd = cp * h + sp * dz
     d_left = dy * cy - dx * sy
     d_up = cp * dz - sp * h
-    e_yaw = np.arctan2(d_left, d_fwd) - w_yaw * lead
-    e_pitch = np.arctan2(d_up, np.hypot(d_fwd, d_left)) - w_pitch * lead
-    return (share * np.minimum(np.maximum(e_yaw, -max_steer), max_steer),
-            share * np.minimum(np.maximum(e_pitch, -max_steer), max_steer))
+    e = np.empty_like(off)
+    np.arctan2(d_left, d_fwd, out=e[0])
+    np.arctan2(d_up, np.hypot(d_fwd, d_left), out=e[1])
+    e -= w * lead
+    np.maximum(e, -max_steer, out=e)
+    np.minimum(e, max_steer, out=e)
+    e *= share
+    off[1] += e[0]
+    off[0] -= e[1]
+
+
+def _unit_cols(v: np.ndarray) -> np.ndarray:
+    """Columns of a (3, n) array scaled to length 1 (zero columns stay zero)."""
+    return v / np.maximum(np.sqrt((v * v).sum(axis=0)), 1e-12)
 
 
 def _floats(value, shape: tuple, what: str) -> np.ndarray:
@@ -380,22 +403,29 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     centre = tank.matrix[:3, 3]
 
     # ---- initial state -------------------------------------------------------------
-    pos, yaw, pitch = _start_pose(keys, tank, margin, initial_position, initial_yaw,
-                                  initial_pitch)
+    # Vectors are (3, n), one contiguous row per axis, and the state the output samples
+    # is one (12, n) array X, so most lines below are one numpy call over the school.
+    pos0, yaw0, pitch0 = _start_pose(keys, tank, margin, initial_position, initial_yaw,
+                                     initial_pitch)
     max_pitch = P["max_pitch"] * DEG
-    pitch = np.clip(pitch, -max_pitch, max_pitch)
-    speed = 0.3 * P["max_speed"] * rng.uniform(keys, _INIT_COUNTER, 4)
-    w_pitch = np.zeros(n)
-    w_yaw = np.zeros(n)
-    fin_phase = 2 * math.pi * rng.uniform(keys, _INIT_COUNTER, 5)
+    X = np.zeros((_ROWS, n))
+    yaw, pitch, fin_phase, pos = X[0], X[1], X[2], X[3:6]
+    speed, w_yaw, w_pitch, fear = X[6], X[7], X[8], X[9]
+    angles, moved_rows, motion, w = X[0:2], X[2:6], X[6:9], X[7:9]
+    pos[:] = pos0.T
+    yaw[:] = yaw0
+    np.clip(pitch0, -max_pitch, max_pitch, out=pitch)
+    speed[:] = 0.3 * P["max_speed"] * rng.uniform(keys, _INIT_COUNTER, 4)
+    fin_phase[:] = 2 * math.pi * rng.uniform(keys, _INIT_COUNTER, 5)
     module = np.full(n, CRUISE, dtype=np.int64)
     decision_count = np.zeros(n, dtype=np.int64)
     interval_steps = np.maximum(1, np.round(P["decision_interval"] / dt)).astype(np.int64)
     next_decision = np.zeros(n, dtype=np.int64)
+    next_due = 0  # the earliest next_decision, a Python int: no array test per step
     r_theta = np.zeros(n)
     r_phi = np.zeros(n)
     wall_until = np.full(n, -np.inf)
-    wall_dir = np.zeros((n, 3))
+    wall_dir = np.zeros((3, n))
     food_until = np.full(n, -np.inf)
     food_idx = np.zeros(n, dtype=np.int64)
     contained = np.zeros(n, dtype=np.int64)
@@ -406,13 +436,11 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     eaten_time = np.full(m_food, np.nan)
     eaten_by = np.full(m_food, -1, dtype=np.int64)
     alive = np.ones(m_food, dtype=bool)
-    fear = np.zeros(n)
     burst = np.zeros(n, dtype=bool)
     obstacles, predator, goal = config.obstacles, config.predator, config.goal
 
     # Derived per-fish constants.
     inertia = P["mass"] * P["body_radius"] ** 2
-    k_fin = 2 * math.pi / (P["stride"] * P["body_length"])
     drag_v = P["c_d"] * P["rho"] * P["area_v"] / 2.0
     drag_w = P["c_d"] * P["rho"] * P["area_w"] / 2.0
     cos_half_fov = np.cos(np.minimum(P["fov"], 360.0) * DEG / 2.0)
@@ -426,77 +454,131 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     rows = np.arange(n)
     posture_bias = P["posture_bias"]  # deg per deg: the same factor in radians
     force = P["force"]
-    inv_mass = 1.0 / P["mass"]
-    inv_inertia = 1.0 / inertia
+    boost = P["boost"] - 1.0
+    speed_boost = P["speed_boost"] - 1.0
     max_speed = P["max_speed"]
     max_w = np.maximum(P["max_angular_speed"], 1e-300)
     # Drag factor per module (accelerate, glide, cruise, brake), times dt: eqs. 12-16.
     zero = np.zeros(n)
     bv_table = np.stack([zero, drag_v, zero, P["b_v"] * drag_v], axis=1) * dt
     bw_table = np.stack([zero, drag_w, drag_w, P["b_w"] * drag_w], axis=1) * dt
-    normals = np.concatenate([R.T, -R.T])  # (6, 3) outward wall normals, world
+    gain_v = dt / P["mass"]  # eqs. 8 and 10: speed change per newton of thrust
+    gain_w = dt / inertia  # eqs. 9 and 11: turn-rate change per newton
     schooling = bool(np.any(P["separation"] + P["alignment"] + P["attraction"] > 0))
     min_sep = P["min_distance"] * P["body_length"] * (P["separation"] > 0)
     startle_on = predator is not None and bool(np.any(P["distance"] > 0))
-    calm_decay = np.exp(-dt / P["calm_time"])
     goal_on = goal is not None and bool(np.any(P["weight"] > 0))
     obstacle_gap = P["clearance"] * P["body_length"]
+    sense_steps = max(1, round(config.sense_interval / dt))
+    calm_decay = np.exp(-dt * sense_steps / P["calm_time"])
 
-    # ---- output buffers and sampling plan -------------------------------------------
+    # ---- output buffer and sampling plan --------------------------------------------
     rate = 1.0 / dt
     times, s_step, s_frac = _sample_plan(float(config.fps), int(config.n_frames), rate)
     T = len(times)
-    out_pos = np.empty((T, n, 3))
-    out_yaw = np.empty((T, n))
-    out_pitch = np.empty((T, n))
-    out_speed = np.empty((T, n))
-    out_phase = np.empty((T, n))
-    out_w = np.empty((T, n))
-    out_module = np.empty((T, n), dtype=np.int8)
-    out_mode = np.empty((T, n), dtype=np.int8)
-    out_wyaw = np.empty((T, n))
-    out_fear = np.empty((T, n))
+    OUT = np.empty((T, _ROWS, n))
     total_steps = int(s_step[-1]) + 1
-    bounds = np.searchsorted(s_step, np.arange(total_steps + 1), side="left")
+    bounds = np.searchsorted(s_step, np.arange(total_steps + 1), side="left").tolist()
     report_every = max(1, total_steps // 100)
+    # Every decision's three draws (module, R(a_theta), R(a_phi)), made up front: a draw
+    # depends only on the fish and its decision count, never on when it is taken.
+    n_draws = int(total_steps // interval_steps.min()) + 2
+    counter = np.arange(n_draws)[None, :]
+    draws = np.stack([rng.uniform(keys[:, None], counter, 0),
+                      rng.symmetric(keys[:, None], counter, 1),
+                      rng.symmetric(keys[:, None], counter, 2)])  # (3, n, n_draws)
 
-    view_col = view[:, None]
-    inv_view = 1.0 / np.maximum(view, 1e-9)[:, None]
+    # ---- per-step constants and scratch buffers -------------------------------------
+    aligned = bool(np.array_equal(R, np.eye(3)))
+    RT = np.ascontiguousarray(R.T)
+    c_col = centre[:, None]
+    half_col = half[:, None]
+    lim_col = np.ascontiguousarray((half[None, :] - margin[:, None]).T)  # (3, n)
+    view_row = view[None, :]
+    wall_gain = -2.0 / np.maximum(view, 1e-9)
     # A wall is a target when it is within range and in view ahead (heading toward it).
-    facing_min = np.maximum(np.where(see_all, -1.0, cos_half_fov), 0.0)[:, None]
-    lim = half[None, :] - margin[:, None]
-    cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
-    fwd = np.stack([cp * cy, cp * sy, sp], axis=1)
-    local = (pos - centre) @ R
+    facing_min = np.maximum(np.where(see_all, -1.0, cos_half_fov), 0.0)
+    acc = np.zeros(n, dtype=bool)
+    any_acc = False
+    bvw = np.zeros((2, n))  # this module's drag factors (translation, rotation) x dt
+    g_speed = g_pitch = g_yaw = zero
+    d_speed = np.zeros(n)  # speed and turn-rate change per step from the held force
+    d_w = np.zeros((2, n))
+    mode_b = np.zeros(n, dtype=bool)
+    chasing = np.zeros(n, dtype=bool)  # fish aiming at a food item (not fleeing)
+    target_dir = wall_dir
+    bias = None
+    sgn, dist, facing, tmp3 = (np.empty((3, n)) for _ in range(4))
+    seen, seen2, out3 = (np.empty((3, n), dtype=bool) for _ in range(3))
+    t1, t2 = np.empty(n), np.empty(n)
+    sq = np.empty((3, n))
+    prev = np.empty((_LERP, n))  # the interpolated rows at the start of the step
+    OFF = np.empty((2, n))  # theta and phi offsets from 90 degrees (eqs. 3-4)
+    trig = np.empty((2, n))
+    kf = np.empty((4, n))  # fin phase rate per metre (eq. 17), then the forward axis
+    kf[0] = 2 * math.pi / (P["stride"] * P["body_length"])
+    fwd = kf[1:4]
+    rates = np.empty((4, n))
+    cos_a, sin_a = np.empty((2, n)), np.empty((2, n))  # of yaw and pitch
+    local = np.empty((3, n))
+
+    def attitude() -> None:
+        """The forward axis, and cos/sin of yaw and pitch, from the current state."""
+        np.cos(angles, out=cos_a)
+        np.sin(angles, out=sin_a)
+        np.multiply(cos_a[1], cos_a[0], out=fwd[0])
+        np.multiply(cos_a[1], sin_a[0], out=fwd[1])
+        fwd[2] = sin_a[1]
+
+    def to_local() -> None:
+        if aligned:
+            np.subtract(pos, c_col, out=local)
+        else:
+            np.dot(RT, pos - c_col, out=local)
+
+    attitude()
+    to_local()
     for step in range(total_steps):
         t = step * dt
-
-        # -- layer 1-2: vision and sensory memory -------------------------------------
-        dist = np.concatenate([half - local, half + local], axis=1)  # (n, 6) to each wall
-        ft = fwd @ R
-        facing = np.concatenate([ft, -ft], axis=1)  # cos(forward, outward wall normal)
-        seen = (dist < view_col) & (facing > facing_min)
-        any_wall = seen.any(axis=1)
-        if any_wall.any():
-            # Steer along the wall (drop the outward part of forward) and push inward,
-            # harder the closer the wall.
-            w = seen * (facing + 2.0 * (1.0 - dist * inv_view))
-            desired = fwd - w @ normals
-            wall_dir = np.where(any_wall[:, None], desired, wall_dir)
-            wall_until = np.where(any_wall, t + memory, wall_until)
-        if obstacles is not None:  # seen like walls: steer along, push away
-            od, on = obstacles.sample(pos)
-            into = -(fwd * on).sum(axis=1)
-            seen_o = (od < view) & (into > facing_min[:, 0])
-            if seen_o.any():
-                turn = (into + 2.0 * (1.0 - od * inv_view[:, 0]))[:, None] * on
-                base = np.where(any_wall[:, None], wall_dir, fwd)
-                wall_dir = np.where(seen_o[:, None], base + turn, wall_dir)
-                wall_until = np.where(seen_o, t + memory, wall_until)
-        food_active = np.zeros(n, dtype=bool)
-        if m_food and alive.any():
+        sense = step % sense_steps == 0
+        if sense:
+            # -- layer 1-2: vision and sensory memory, every sensing interval ----------
+            # Per axis only the wall ahead can be in view: distance to it and the cosine
+            # between forward and its outward normal.
+            ft = fwd if aligned else RT @ fwd
+            np.sign(ft, out=sgn)
+            np.multiply(sgn, local, out=dist)
+            np.subtract(half_col, dist, out=dist)
+            np.abs(ft, out=facing)
+            np.less(dist, view_row, out=seen)
+            np.greater(facing, facing_min, out=seen2)
+            seen &= seen2
+            any_wall = seen.any(axis=0)
+            if any_wall.any():
+                # Steer along the wall (drop the outward part of forward) and push
+                # inward, harder the closer the wall.
+                np.multiply(dist, wall_gain, out=tmp3)
+                tmp3 += 2.0
+                tmp3 += facing
+                tmp3 *= seen
+                tmp3 *= sgn
+                np.copyto(wall_dir, fwd - (tmp3 if aligned else R @ tmp3), where=any_wall)
+                np.copyto(wall_until, memory + t, where=any_wall)
+            if obstacles is not None:  # seen like walls: steer along, push away
+                od, on = obstacles.sample(pos.T)
+                on = on.T
+                into = -(fwd * on).sum(axis=0)
+                seen_o = (od < view) & (into > facing_min)
+                if seen_o.any():
+                    turn = (into + 2.0 + od * wall_gain) * on
+                    base = np.where(any_wall, wall_dir, fwd)
+                    np.copyto(wall_dir, base + turn, where=seen_o)
+                    np.copyto(wall_until, memory + t, where=seen_o)
+            mode_b = wall_until > t
+            target_dir = wall_dir
+        if m_food and alive.any():  # eating is contact: checked every step
             fpos = food.at(t)
-            head = pos + fwd * half_len[:, None]
+            head = (pos + fwd * half_len).T
             rel = fpos[None, :, :] - head[:, None, :]
             fd = np.linalg.norm(rel, axis=2)  # (n, m)
             eat = (fd < P["eat_distance"][:, None]) & alive[None, :]
@@ -505,152 +587,193 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
                     eaten_by[j] = int(np.argmax(eat[:, j]))
                     eaten_time[j] = t
                 alive &= ~eat.any(axis=0)
-            cosang = np.einsum("nmk,nk->nm", rel, fwd) / np.maximum(fd, 1e-12)
-            vis = (alive[None, :] & (fd < view_col)
-                   & (see_all[:, None] | (cosang > cos_half_fov[:, None])))
-            sees_food = vis.any(axis=1)
-            nearest = np.argmin(np.where(vis, fd, np.inf), axis=1)
-            food_idx[sees_food] = nearest[sees_food]
-            food_until[sees_food] = t + memory[sees_food]
-            food_active = (food_until > t) & alive[food_idx]
-            target_dir = np.where(food_active[:, None], fpos[food_idx] - head, wall_dir)
-        else:
-            target_dir = wall_dir
-        fleeing = np.zeros(n, dtype=bool)
-        if startle_on:  # startle and flight: a fast-start burst away from the predator
-            away = pos[:, None, :] - predator.at(t)[None, :, :]
-            pd = np.linalg.norm(away, axis=2)
-            k = np.argmin(pd, axis=1)
-            near = pd[rows, k] < P["distance"]
-            onset = near & (fear < 0.5)
-            fear = np.where(near, 1.0, fear * calm_decay)
-            if onset.any():
-                next_decision = np.where(onset, step, next_decision)
-                burst |= onset
-            fleeing = fear > 0.05
-            flee = unit(away[rows, k]) + (wall_until > t)[:, None] * unit(wall_dir)
-            target_dir = np.where(fleeing[:, None], flee, target_dir)
-        mode = ((wall_until > t) | food_active | fleeing).astype(np.int64)
-        bias = None
-        if schooling or goal_on:  # free swimming drifts with the school and the goal
-            bias = np.zeros((n, 3))
-            if schooling:
-                bias += social_direction(pos, fwd, P, cos_half_fov, see_all)
-            if goal_on:
-                to_goal = goal.at(t)[0] - pos
-                far = np.linalg.norm(to_goal, axis=1) > P["radius"]
-                bias += (P["weight"] * far)[:, None] * unit(to_goal)
+            if not sense and chasing.any():  # the remembered food, seen from here
+                target_dir = np.where(chasing, (fpos[food_idx] - head).T, target_dir)
+        if sense:
+            if m_food and alive.any():
+                cosang = np.einsum("nmk,kn->nm", rel, fwd) / np.maximum(fd, 1e-12)
+                vis = (alive[None, :] & (fd < view[:, None])
+                       & (see_all[:, None] | (cosang > cos_half_fov[:, None])))
+                sees_food = vis.any(axis=1)
+                nearest = np.argmin(np.where(vis, fd, np.inf), axis=1)
+                food_idx[sees_food] = nearest[sees_food]
+                food_until[sees_food] = t + memory[sees_food]
+                food_active = (food_until > t) & alive[food_idx]
+                mode_b |= food_active
+                chasing = food_active
+                target_dir = np.where(food_active, (fpos[food_idx] - head).T, wall_dir)
+            if startle_on:  # startle and flight: a fast-start burst away from the predator
+                away = pos.T[:, None, :] - predator.at(t)[None, :, :]
+                pd = np.linalg.norm(away, axis=2)
+                k = np.argmin(pd, axis=1)
+                near = pd[rows, k] < P["distance"]
+                onset = near & (fear < 0.5)
+                np.copyto(fear, np.where(near, 1.0, fear * calm_decay))
+                if onset.any():
+                    next_decision[onset] = step
+                    next_due = step
+                    burst |= onset
+                fleeing = fear > 0.05
+                chasing = chasing & ~fleeing
+                flee = unit(away[rows, k]).T + (wall_until > t) * _unit_cols(wall_dir)
+                mode_b |= fleeing
+                target_dir = np.where(fleeing, flee, target_dir)
+            if schooling or goal_on:  # free swimming drifts with the school and the goal
+                bias = np.zeros((3, n))
+                if schooling:
+                    bias += social_direction(pos.T, fwd.T, P, cos_half_fov, see_all).T
+                if goal_on:
+                    to_goal = goal.at(t)[0][:, None] - pos
+                    far = np.sqrt((to_goal * to_goal).sum(axis=0)) > P["radius"]
+                    bias += (P["weight"] * far) * _unit_cols(to_goal)
+            X[_MODE] = mode_b
 
         # -- layer 3, stage 1: Markov selection on the decision interval ---------------
-        due = next_decision == step
-        if due.any():
-            idx = np.flatnonzero(due)
-            kd, cd = keys[idx], decision_count[idx]
-            u = rng.uniform(kd, cd, 0)
-            cum = P["cum"][idx, mode[idx], module[idx]]  # (k, 4)
+        decided = step >= next_due
+        if decided:
+            idx = np.flatnonzero(next_decision == step)
+            cd = decision_count[idx]
+            if cd.max() < n_draws:
+                u, s_theta, s_phi = draws[:, idx, cd]
+            else:  # more decisions than planned (startles): draw these directly
+                kd = keys[idx]
+                u, s_theta, s_phi = (rng.uniform(kd, cd, 0), rng.symmetric(kd, cd, 1),
+                                     rng.symmetric(kd, cd, 2))
+            mode_i = mode_b[idx].astype(np.int64)
+            cum = P["cum"][idx, mode_i, module[idx]]  # (k, 4)
             new = np.minimum((u[:, None] >= cum[:, :3]).sum(axis=1), 3)
             b = burst[idx]
             new = np.where(b, ACCELERATE, new)  # a startle forces the burst
-            np.add.at(counts, (mode[idx][~b], module[idx][~b], new[~b]), 1)
+            np.add.at(counts, (mode_i[~b], module[idx][~b], new[~b]), 1)
             module[idx] = new
             burst[idx] = False
             # -- stage 2: the module's random draws, held until the next selection ----
-            r_theta[idx] = a_theta[idx] * rng.symmetric(kd, cd, 1)
-            r_phi[idx] = a_phi[idx] * rng.symmetric(kd, cd, 2)
+            r_theta[idx] = a_theta[idx] * s_theta
+            r_phi[idx] = a_phi[idx] * s_phi
             decision_count[idx] += 1
             next_decision[idx] += interval_steps[idx]
+            next_due = int(next_decision.min())
+            X[_MODULE] = module
+            acc = module == ACCELERATE
+            any_acc = bool(acc.any())
+            g_speed, g_pitch, g_yaw = acc * gain_v, acc * gain_w, acc * -gain_w
+            bvw[0] = bv_table[rows, module]
+            bvw[1] = bw_table[rows, module]
 
         # -- layer 3-4: motion generation and actuator --------------------------------
-        acc = module == ACCELERATE
-        if acc.any():
+        if any_acc:
             # Posture control bias (balance sense) and target aiming shift theta/phi.
-            theta_off = r_theta + posture_bias * pitch
-            phi_off = r_phi
-            tgt = acc & (mode == TARGET)
-            att = (cy, sy, cp, sp, w_yaw, w_pitch)
-
+            np.multiply(posture_bias, pitch, out=OFF[0])
+            OFF[0] += r_theta
+            OFF[1] = r_phi
+            tgt = acc & mode_b
             if tgt.any():
-                dphi, dtheta = _aim(target_dir, tgt, att, lead, max_steer)
-                phi_off, theta_off = phi_off + dphi, theta_off - dtheta
+                _aim(target_dir, tgt, cos_a, sin_a, w, lead, max_steer, OFF)
             if bias is not None:
-                share = (acc & ~tgt) * np.minimum(np.linalg.norm(bias, axis=1), 1.0)
-                dphi, dtheta = _aim(bias, share, att, lead, max_steer)
-                phi_off, theta_off = phi_off + dphi, theta_off - dtheta
-            theta = HALF_PI + np.minimum(np.maximum(theta_off, -MAX_OFF), MAX_OFF)  # eq. 3
-            phi = HALF_PI + np.minimum(np.maximum(phi_off, -MAX_OFF), MAX_OFF)  # eq. 4
-            st = np.sin(theta)
-            f_now = force * (1.0 + (P["boost"] - 1.0) * fear) if startle_on else force
-            fx = f_now * st * np.cos(phi)  # eq. 5, paper x: right
-            fy = f_now * np.cos(theta)  # eq. 6, paper y: up
-            fz = f_now * st * np.sin(phi)  # eq. 7, paper z: forward
-            # eq. 8: thrust along the body axis; eq. 9: -y pitches, x yaws (to the right).
-            speed = speed + acc * (fz * inv_mass * dt)  # eq. 10
-            w_pitch = w_pitch + acc * (fy * inv_inertia * dt)  # eq. 11
-            w_yaw = w_yaw - acc * (fx * inv_inertia * dt)
-        # Glide, cruise and brake: drag D = C_D rho u^2 S / 2 (eqs. 12-16).
-        bv = bv_table[rows, module]
-        bw = bw_table[rows, module]
-        # Coefficients are >= 0 by validation, so only the bound D dt <= 1 is needed.
-        speed = speed * (1.0 - np.minimum(bv * speed * speed, 1.0))
-        wdecay = 1.0 - np.minimum(bw * (w_pitch * w_pitch + w_yaw * w_yaw), 1.0)
-        w_pitch = w_pitch * wdecay
-        w_yaw = w_yaw * wdecay
+                share = (acc & ~tgt) * np.minimum(np.sqrt((bias * bias).sum(axis=0)), 1.0)
+                _aim(bias, share, cos_a, sin_a, w, lead, max_steer, OFF)
+            np.maximum(OFF, -MAX_OFF, out=OFF)
+            np.minimum(OFF, MAX_OFF, out=OFF)
+            OFF += HALF_PI  # theta and phi, eqs. 3-4
+            f_now = force * (1.0 + boost * fear) if startle_on else force
+            np.cos(OFF, out=trig)  # cos theta, cos phi
+            np.sin(OFF, out=OFF)  # sin theta, sin phi
+            # eq. 6: paper y (up) pitches the fish (eqs. 9, 11).
+            np.multiply(trig[0], f_now, out=d_w[1])
+            d_w[1] *= g_pitch
+            # eq. 5: paper x (right) yaws the fish to the right.
+            np.multiply(OFF[0], f_now, out=t2)  # |F| sin theta
+            np.multiply(t2, trig[1], out=d_w[0])
+            d_w[0] *= g_yaw
+            # eq. 7: paper z, thrust along the body axis (eqs. 8, 10).
+            np.multiply(t2, OFF[1], out=d_speed)
+            d_speed *= g_speed
+        if any_acc:
+            speed += d_speed
+            w += d_w
+        # Glide, cruise and brake: drag D = C_D rho u^2 S / 2 (eqs. 12-16) on speed and
+        # on angular speed. Coefficients are >= 0 by validation, so only the bound
+        # D dt <= 1 is needed.
+        np.multiply(motion, motion, out=sq)
+        sq[1] += sq[2]
+        sq[0:2] *= bvw
+        np.minimum(sq[0:2], 1.0, out=sq[0:2])
+        np.subtract(1.0, sq[0:2], out=sq[0:2])
+        speed *= sq[0]
+        w *= sq[1]
         # Physical constraints: maximum speed and angular speed.
-        cap = max_speed * (1.0 + (P["speed_boost"] - 1.0) * fear) if startle_on else max_speed
-        speed = np.minimum(np.maximum(speed, 0.0), cap)
-        wmag = np.hypot(w_pitch, w_yaw)
-        scale = max_w / np.maximum(wmag, max_w)
-        w_pitch = w_pitch * scale
-        w_yaw = w_yaw * scale
+        cap = max_speed * (1.0 + speed_boost * fear) if startle_on else max_speed
+        np.maximum(speed, 0.0, out=speed)
+        np.minimum(speed, cap, out=speed)
+        np.hypot(w_yaw, w_pitch, out=t1)
+        np.maximum(t1, max_w, out=t1)
+        np.divide(max_w, t1, out=t1)
+        w *= t1
 
         # -- layer 5: move the body and beat the fin (eqs. 17-18) ----------------------
-        prev = (pos, yaw, pitch, speed, fin_phase)
-        yaw = yaw + w_yaw * dt
-        new_pitch = pitch + w_pitch * dt
-        w_pitch = np.where(np.abs(new_pitch) > max_pitch, 0.0, w_pitch)
-        pitch = np.minimum(np.maximum(new_pitch, -max_pitch), max_pitch)
-        cy, sy, cp, sp = np.cos(yaw), np.sin(yaw), np.cos(pitch), np.sin(pitch)
-        fwd = np.stack([cp * cy, cp * sy, sp], axis=1)
-        pos = pos + fwd * (speed * dt)[:, None]
+        np.copyto(prev, X[:_LERP])
+        np.multiply(w, dt, out=trig)
+        angles += trig
+        np.abs(pitch, out=t1)
+        np.copyto(w_pitch, 0.0, where=t1 > max_pitch)
+        np.maximum(pitch, -max_pitch, out=pitch)
+        np.minimum(pitch, max_pitch, out=pitch)
+        np.cos(angles, out=cos_a)  # the attitude() of the new angles, inline
+        np.sin(angles, out=sin_a)
+        np.multiply(cos_a[1], cos_a[0], out=fwd[0])
+        np.multiply(cos_a[1], sin_a[0], out=fwd[1])
+        fwd[2] = sin_a[1]
+        np.multiply(speed, dt, out=t1)
+        np.multiply(kf, t1, out=rates)  # fin phase (eq. 17) and position
+        moved_rows += rates
         # Hard constraints where the soft steering failed: no two fish interpenetrate,
         # no fish enters an obstacle or leaves the tank. Each use is counted.
         if schooling and np.any(min_sep > 0):
-            pos, pushed = separate(pos, min_sep)
+            moved, pushed = separate(pos.T, min_sep)
+            pos[:] = moved.T
             separated += pushed
         if obstacles is not None:
-            od, on = obstacles.sample(pos)
+            od, on = obstacles.sample(pos.T)
             inside = od < obstacle_gap
             if inside.any():
                 contained += inside
-                pos = pos + (np.maximum(obstacle_gap - od, 0.0) * inside)[:, None] * on
-        local = (pos - centre) @ R
-        outside = np.any(np.abs(local) > lim, axis=1)
-        if outside.any():
+                pos += (np.maximum(obstacle_gap - od, 0.0) * inside) * on.T
+        to_local()
+        np.abs(local, out=tmp3)
+        np.greater(tmp3, lim_col, out=out3)
+        if out3.any():
+            outside = out3.any(axis=0)
             contained += outside
-            local = np.minimum(np.maximum(local, -lim), lim)
-            pos = np.where(outside[:, None], centre + local @ R.T, pos)
-        fin_phase = fin_phase + k_fin * speed * dt
+            np.maximum(local, -lim_col, out=local)
+            np.minimum(local, lim_col, out=local)
+            np.copyto(pos, local + c_col if aligned else R @ local + c_col, where=outside)
 
         # -- sample the output instants that fall in [t, t + dt] -----------------------
         j0, j1 = bounds[step], bounds[step + 1]
         if j1 > j0:
-            fr = s_frac[j0:j1][:, None]
-            p0, y0, pi0, sp0, ph0 = prev
-            out_pos[j0:j1] = p0 + (pos - p0) * fr[:, :, None]
-            out_yaw[j0:j1] = y0 + (yaw - y0) * fr
-            out_pitch[j0:j1] = pi0 + (pitch - pi0) * fr
-            out_speed[j0:j1] = speed  # speed is what carried the body through this step
-            out_phase[j0:j1] = ph0 + (fin_phase - ph0) * fr
-            out_w[j0:j1] = np.hypot(w_pitch, w_yaw)
-            out_module[j0:j1] = module
-            out_mode[j0:j1] = mode
-            out_wyaw[j0:j1] = w_yaw
-            out_fear[j0:j1] = fear
+            if j1 == j0 + 1:
+                o = OUT[j0]
+                np.subtract(X[:_LERP], prev, out=o[:_LERP])
+                o[:_LERP] *= s_frac[j0]
+                o[:_LERP] += prev
+                o[_LERP:] = X[_LERP:]
+            else:
+                fr = s_frac[j0:j1][:, None, None]
+                OUT[j0:j1, :_LERP] = prev + (X[:_LERP] - prev) * fr
+                OUT[j0:j1, _LERP:] = X[_LERP:]
         if progress is not None and step % report_every == 0:
             if progress(step / total_steps) is False:
                 raise SimCancelled("simulation cancelled")
 
     from .body import body_pose
+
+    out_pos = np.ascontiguousarray(OUT[:, 3:6].transpose(0, 2, 1))
+    out_yaw, out_pitch, out_phase, out_speed, out_wyaw, out_fear = (
+        np.ascontiguousarray(OUT[:, r]) for r in (0, 1, 2, 6, 7, 9))
+    out_w = np.hypot(OUT[:, 8], out_wyaw)
+    out_module = OUT[:, _MODULE].astype(np.int8)
+    out_mode = OUT[:, _MODE].astype(np.int8)
+    del OUT
 
     pose = body_pose(out_phase, out_wyaw, out_speed, out_module, float(config.fps), P)
     quat = body_quaternion(out_yaw, out_pitch, pose["roll"])
@@ -660,6 +783,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
                          "fish_preset": which.tolist(),
                          "config": {"fps": config.fps, "n_frames": config.n_frames,
                                     "seed": config.seed, "dt": dt,
+                                    "sense_interval": config.sense_interval,
                                     "fish_seeds": seeds.tolist()}})
     return SimResult(
         time=times, position=out_pos, quaternion=quat, speed=out_speed,

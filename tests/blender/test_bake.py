@@ -28,7 +28,8 @@ def expected(lf, fish, tank, params=None):
     t = sim.Tank.from_box(np.array(tank.matrix_world), co.min(0), co.max(0))
     cfg = sim.SimConfig(tank=t, fps=scene.render.fps / scene.render.fps_base,
                         n_frames=scene.frame_end - scene.frame_start + 1,
-                        seed=scene.lifefish.seed, dt=1 / scene.lifefish.sim_rate)
+                        seed=scene.lifefish.seed, dt=1 / scene.lifefish.sim_rate,
+                        sense_interval=scene.lifefish.sense_interval / 1000)
     mats = [np.array(o.matrix_world) for o in fish]
     yaw_pitch = [mp.forward_yaw_pitch(m[:3, 0]) for m in mats]
     return sim.simulate(params or [lf.params.FishParams() for _ in fish], cfg,
@@ -77,8 +78,28 @@ def test_bake_keys_every_frame_with_simulator_values(lf):
         assert np.array_equal(f, frames)
         np.testing.assert_allclose(np.abs(v), np.abs(res.fin_angle[:, i]), atol=2e-6)
         fc = lf.keys.find_fcurve(o, "location", 0)
-        assert {k.interpolation for k in fc.keyframe_points} == {"LINEAR"}
+        assert {k.interpolation for k in fc.keyframe_points} == {"BEZIER"}
+        assert {k.handle_left_type for k in fc.keyframe_points} == {"AUTO_CLAMPED"}
+        # update() placed the handles: a third of the way to each neighbour in time.
+        co = np.array([k.co for k in fc.keyframe_points])
+        hl = np.array([k.handle_left for k in fc.keyframe_points])
+        np.testing.assert_allclose(co[1:, 0] - hl[1:, 0], 1 / 3, atol=1e-5)
         assert o.pose.bones["caudal_fin"].rotation_mode == "XYZ"
+
+
+def test_linear_keys_option(lf):
+    scenes.short_range(end=24)
+    tank, fish = make_school(lf, count=1)
+    res = expected(lf, fish, tank)
+    bpy.context.scene.lifefish.key_interpolation = "LINEAR"
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    o = fish[0]
+    f, v = scenes.fcurve_values(o, "location", 1)
+    np.testing.assert_allclose(v, res.position[:, 0, 1], atol=2e-6)
+    fc = lf.keys.find_fcurve(o, "location", 1)
+    assert {k.interpolation for k in fc.keyframe_points} == {"LINEAR"}
+    mid = (v[4] + v[5]) / 2  # halfway between two frames: the straight-line value
+    assert abs(fc.evaluate(f[4] + 0.5) - mid) < 1e-6
 
 
 def test_world_motion_and_fin_direction_after_evaluation(lf):
