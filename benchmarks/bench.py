@@ -103,7 +103,7 @@ def case_bake(n: int, seconds: float, reference: bool) -> dict:
     t1 = time.perf_counter()
     res = bake.simulate_plan(p)
     t2 = time.perf_counter()
-    chans = [bake.channels_for(j, res, i, p.unit_scale) for i, j in enumerate(p.jobs)]
+    chans = bake.map_channels(p, res)
     t3 = time.perf_counter()
     bake.write(p, chans)
     t4 = time.perf_counter()

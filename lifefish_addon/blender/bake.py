@@ -241,10 +241,13 @@ def channels_for(job: FishJob, res, index: int, unit_scale: float) -> dict:
     pos = res.position[:, index] / unit_scale
     q = mapping.body_to_model(res.quaternion[:, index], job.forward, job.up)
     loc, rot = mapping.world_to_parent(pos, q, job.parent_space)
-    loc = loc - job.delta_location
     dq = job.delta_quaternion
     if not np.allclose(dq, [1, 0, 0, 0]):
         rot = mapping.quat_continuous(mapping.quat_multiply(dq * [1, -1, -1, -1], rot))
+    return _channels(job, res, index, loc - job.delta_location, rot)
+
+
+def _channels(job: FishJob, res, index: int, loc: np.ndarray, rot: np.ndarray) -> dict:
     out = {(LOC, k): loc[:, k] for k in range(3)}
     out.update({(ROT, k): rot[:, k] for k in range(4)})
     if job.fin_bone is not None:
@@ -256,8 +259,27 @@ def channels_for(job: FishJob, res, index: int, unit_scale: float) -> dict:
 
 
 def map_channels(plan: Plan, res) -> list[dict]:
-    """Every fish's channels (pure numpy)."""
-    return [channels_for(j, res, i, plan.unit_scale) for i, j in enumerate(plan.jobs)]
+    """Every fish's channels (pure numpy), the school at once where it can be.
+
+    Fish without a parent or delta rotation are mapped together, one set of array
+    operations per forward/up axis pair; the others one by one (``channels_for``).
+    """
+    jobs = plan.jobs
+    out: list = [None] * len(jobs)
+    groups: dict = {}
+    for i, j in enumerate(jobs):
+        if j.parent_space is None and np.allclose(j.delta_quaternion, [1, 0, 0, 0]):
+            groups.setdefault((j.forward, j.up), []).append(i)
+        else:
+            out[i] = channels_for(j, res, i, plan.unit_scale)
+    for (forward, up), idx in groups.items():
+        ix = np.array(idx)
+        rot = mapping.body_to_model(res.quaternion[:, ix], forward, up)  # (T, k, 4)
+        delta = np.array([jobs[i].delta_location for i in idx])
+        loc = res.position[:, ix] / plan.unit_scale - delta
+        for c, i in enumerate(idx):
+            out[i] = _channels(jobs[i], res, i, loc[:, c], rot[:, c])
+    return out
 
 
 @dataclass

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import re
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import bpy
 import numpy as np
@@ -159,11 +162,17 @@ def find_fin_bone(obj) -> str:
 
 
 def fish_params(obj) -> FishParams:
+    """The fish's validated parameters (a school sharing settings validates them once)."""
     try:
-        return FishParams.from_dict({"name": obj.lifefish.preset or obj.name,
-                                     **params_to_dict(obj.lifefish.params)})
+        fp = _validated(json.dumps(params_to_dict(obj.lifefish.params)))
     except ParamError as e:
         raise BakeError(f"Fish '{obj.name}': {e}") from None
+    return dataclasses.replace(fp, name=obj.lifefish.preset or obj.name)
+
+
+@lru_cache(maxsize=256)
+def _validated(text: str) -> FishParams:
+    return FishParams.from_dict(json.loads(text))
 
 
 def _fin_for(obj, job: FishJob) -> None:
@@ -171,12 +180,18 @@ def _fin_for(obj, job: FishJob) -> None:
     axis = obj.lifefish.fin_axis
     if axis == "AUTO":
         bone = obj.data.bones[name]
-        job.fin_index, job.fin_sign = mapping.fin_axis(np.array(bone.matrix_local),
-                                                       job.forward, job.up)
+        job.fin_index, job.fin_sign = _fin_axis(tuple(map(tuple, bone.matrix_local)),
+                                                job.forward, job.up)
     else:
         job.fin_index = "XYZ".index(axis[-1])
         job.fin_sign = -1.0 if axis.startswith("NEG") else 1.0
     job.fin_bone = name
+
+
+@lru_cache(maxsize=256)
+def _fin_axis(matrix: tuple, forward: str, up: str) -> tuple[int, float]:
+    """``mapping.fin_axis`` once per rig (a school shares its armature)."""
+    return mapping.fin_axis(np.array(matrix), forward, up)
 
 
 def bone_side(name: str) -> int:

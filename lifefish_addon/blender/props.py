@@ -21,7 +21,7 @@ from bpy.props import (
 )
 from bpy.types import PropertyGroup
 
-from ..core.params import GROUPS, MODULES, FishParams, param_table
+from ..core.params import GROUPS, MODULES, FishParams, _param_rows, param_table
 from ..core.simulate import SimConfig
 
 AXIS_ITEMS = [
@@ -112,8 +112,9 @@ def params_to_dict(pg) -> dict:
     preset file says.
     """
     out: dict = {}
-    for group, name, _default, meta in param_table():
-        value = getattr(getattr(pg, group), name)
+    groups = {g: getattr(pg, g) for g in GROUPS}
+    for group, name, _default, meta in _param_rows():
+        value = getattr(groups[group], name)
         if meta.get("matrix"):
             flat = [_exact(x) for x in value]
             value = [flat[i * 4:i * 4 + 4] for i in range(4)]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import MISSING, asdict, dataclass, field, fields
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -376,12 +377,17 @@ class FishParams:
 
 def param_table() -> list[tuple[str, str, Any, dict]]:
     """(group, name, default, metadata) for every parameter, in panel order."""
+    return [(g, name, default, dict(meta)) for g, name, default, meta in _param_rows()]
+
+
+@lru_cache(maxsize=1)
+def _param_rows() -> tuple:
     rows = []
     for gname, gcls in GROUPS.items():
         for f in fields(gcls):
             default = f.default if f.default is not MISSING else f.default_factory()
             rows.append((gname, f.name, default, dict(f.metadata)))
-    return rows
+    return tuple(rows)
 
 
 # --- presets -------------------------------------------------------------------------

@@ -297,31 +297,6 @@ def body_quaternion(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray | float
     return np.stack(np.broadcast_arrays(w, x, y, z), axis=-1)
 
 
-def _aim(direction, share, cos_a, sin_a, w, lead, max_steer, off) -> None:
-    """Shift phi and theta toward a world direction (3, n), ``share`` (0..1) of the error.
-
-    ``cos_a``/``sin_a`` are the (yaw, pitch) cosines and sines, ``w`` the (yaw, pitch)
-    turn rates; the error is reduced by the turn rate times ``lead`` to damp overshoot.
-    ``off`` (theta offset, phi offset) is updated in place.
-    """
-    cy, cp = cos_a
-    sy, sp = sin_a
-    dx, dy, dz = direction
-    h = dx * cy + dy * sy
-    d_fwd = cp * h + sp * dz
-    d_left = dy * cy - dx * sy
-    d_up = cp * dz - sp * h
-    e = np.empty_like(off)
-    np.arctan2(d_left, d_fwd, out=e[0])
-    np.arctan2(d_up, np.hypot(d_fwd, d_left), out=e[1])
-    e -= w * lead
-    np.maximum(e, -max_steer, out=e)
-    np.minimum(e, max_steer, out=e)
-    e *= share
-    off[1] += e[0]
-    off[0] -= e[1]
-
-
 def _unit_cols(v: np.ndarray) -> np.ndarray:
     """Columns of a (3, n) array scaled to length 1 (zero columns stay zero)."""
     return v / np.maximum(np.sqrt((v * v).sum(axis=0)), 1e-12)
@@ -489,28 +464,50 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
                       rng.symmetric(keys[:, None], counter, 2)])  # (3, n, n_draws)
 
     # ---- per-step constants and scratch buffers -------------------------------------
+    # Every constant is a full-size array and every result has a buffer (``out=``):
+    # numpy charges about a microsecond per call for a Python scalar operand or a new
+    # array, which at school sizes costs more than the arithmetic itself.
     aligned = bool(np.array_equal(R, np.eye(3)))
     RT = np.ascontiguousarray(R.T)
-    c_col = centre[:, None]
-    half_col = half[:, None]
-    lim_col = np.ascontiguousarray((half[None, :] - margin[:, None]).T)  # (3, n)
-    view_row = view[None, :]
-    wall_gain = -2.0 / np.maximum(view, 1e-9)
+
+    def full(value, shape=(n,)) -> np.ndarray:
+        return np.ascontiguousarray(np.broadcast_to(value, shape), dtype=np.float64)
+
+    c3 = full(centre[:, None], (3, n))
+    half3 = full(half[:, None], (3, n))
+    lim3 = np.ascontiguousarray((half[None, :] - margin[:, None]).T)  # (3, n)
+    neg_lim3 = -lim3
+    view3 = full(view, (3, n))
+    gain3 = full(-2.0 / np.maximum(view, 1e-9), (3, n))
+    two3 = full(2.0, (3, n))
     # A wall is a target when it is within range and in view ahead (heading toward it).
     facing_min = np.maximum(np.where(see_all, -1.0, cos_half_fov), 0.0)
+    fmin3 = full(facing_min, (3, n))
+    one2, zero1 = full(1.0, (2, n)), np.zeros(n)
+    dt1, dt2 = full(dt), full(dt, (2, n))
+    max_off2, neg_max_off2, half_pi2 = full(MAX_OFF, (2, n)), full(-MAX_OFF, (2, n)), \
+        full(HALF_PI, (2, n))
+    lead2, steer2 = full(lead, (2, n)), full(max_steer, (2, n))
+    neg_steer2 = -steer2
+    neg_max_pitch = -max_pitch
+    t_now = np.empty(n)
     acc = np.zeros(n, dtype=bool)
+    tgt = np.zeros(n, dtype=bool)
     any_acc = False
     bvw = np.zeros((2, n))  # this module's drag factors (translation, rotation) x dt
-    g_speed = g_pitch = g_yaw = zero
-    d_speed = np.zeros(n)  # speed and turn-rate change per step from the held force
+    g_speed, g_pitch, g_yaw = np.zeros(n), np.zeros(n), np.zeros(n)
+    d_speed = np.zeros(n)  # speed and turn-rate change of this step's force
     d_w = np.zeros((2, n))
     mode_b = np.zeros(n, dtype=bool)
     chasing = np.zeros(n, dtype=bool)  # fish aiming at a food item (not fleeing)
     target_dir = wall_dir
     bias = None
-    sgn, dist, facing, tmp3 = (np.empty((3, n)) for _ in range(4))
+    sgn, dist, facing, tmp3, tmp3b, ftb = (np.empty((3, n)) for _ in range(6))
     seen, seen2, out3 = (np.empty((3, n), dtype=bool) for _ in range(3))
-    t1, t2 = np.empty(n), np.empty(n)
+    any_wall, bt1 = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
+    t1, t2, ta = np.empty(n), np.empty(n), np.empty(n)
+    h, d_fwd, d_left, d_up = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    err, tmp2 = np.empty((2, n)), np.empty((2, n))
     sq = np.empty((3, n))
     prev = np.empty((_LERP, n))  # the interpolated rows at the start of the step
     OFF = np.empty((2, n))  # theta and phi offsets from 90 degrees (eqs. 3-4)
@@ -521,20 +518,64 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     rates = np.empty((4, n))
     cos_a, sin_a = np.empty((2, n)), np.empty((2, n))  # of yaw and pitch
     local = np.empty((3, n))
+    # Views, made once.
+    X_lerp = X[:_LERP]
+    fwd0, fwd1, fwd2 = fwd
+    cos_y, cos_p = cos_a
+    sin_y, sin_p = sin_a
+    sq0, sq1, sq2, sq01 = sq[0], sq[1], sq[2], sq[0:2]
+    off0, off1 = OFF
+    trig0, trig1 = trig
+    dw0, dw1 = d_w
+    err0, err1 = err
+    seen0, seen1, seen2_ = seen
+    mul, add, sub = np.multiply, np.add, np.subtract
+    vmax, vmin, copyto = np.maximum, np.minimum, np.copyto
+    nonzero = np.count_nonzero  # a test for any True, five times cheaper than .any()
 
     def attitude() -> None:
         """The forward axis, and cos/sin of yaw and pitch, from the current state."""
         np.cos(angles, out=cos_a)
         np.sin(angles, out=sin_a)
-        np.multiply(cos_a[1], cos_a[0], out=fwd[0])
-        np.multiply(cos_a[1], sin_a[0], out=fwd[1])
-        fwd[2] = sin_a[1]
+        mul(cos_p, cos_y, out=fwd0)
+        mul(cos_p, sin_y, out=fwd1)
+        copyto(fwd2, sin_p)
 
     def to_local() -> None:
         if aligned:
-            np.subtract(pos, c_col, out=local)
+            sub(pos, c3, out=local)
         else:
-            np.dot(RT, pos - c_col, out=local)
+            np.dot(RT, pos - c3, out=local)
+
+    def aim(direction, share) -> None:
+        """Shift phi and theta toward a world direction (3, n), ``share`` of the error.
+
+        The error (in the body frame) is reduced by the turn rate times the steer lead
+        to damp overshoot, and held within the max steer angle.
+        """
+        dx, dy, dz = direction
+        mul(dx, cos_y, out=h)
+        mul(dy, sin_y, out=ta)
+        add(h, ta, out=h)
+        mul(cos_p, h, out=d_fwd)
+        mul(sin_p, dz, out=ta)
+        add(d_fwd, ta, out=d_fwd)
+        mul(dy, cos_y, out=d_left)
+        mul(dx, sin_y, out=ta)
+        sub(d_left, ta, out=d_left)
+        mul(cos_p, dz, out=d_up)
+        mul(sin_p, h, out=ta)
+        sub(d_up, ta, out=d_up)
+        np.arctan2(d_left, d_fwd, out=err0)
+        np.hypot(d_fwd, d_left, out=ta)
+        np.arctan2(d_up, ta, out=err1)
+        mul(w, lead2, out=tmp2)
+        sub(err, tmp2, out=err)
+        vmax(err, neg_steer2, out=err)
+        vmin(err, steer2, out=err)
+        mul(err, share, out=err)
+        add(off1, err0, out=off1)
+        sub(off0, err1, out=off0)
 
     attitude()
     to_local()
@@ -542,39 +583,43 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         t = step * dt
         sense = step % sense_steps == 0
         if sense:
+            t_now.fill(t)
             # -- layer 1-2: vision and sensory memory, every sensing interval ----------
             # Per axis only the wall ahead can be in view: distance to it and the cosine
             # between forward and its outward normal.
-            ft = fwd if aligned else RT @ fwd
+            ft = fwd if aligned else np.dot(RT, fwd, out=ftb)
             np.sign(ft, out=sgn)
-            np.multiply(sgn, local, out=dist)
-            np.subtract(half_col, dist, out=dist)
+            mul(sgn, local, out=dist)
+            sub(half3, dist, out=dist)
             np.abs(ft, out=facing)
-            np.less(dist, view_row, out=seen)
-            np.greater(facing, facing_min, out=seen2)
+            np.less(dist, view3, out=seen)
+            np.greater(facing, fmin3, out=seen2)
             seen &= seen2
-            any_wall = seen.any(axis=0)
-            if any_wall.any():
+            np.logical_or(seen0, seen1, out=any_wall)
+            any_wall |= seen2_
+            if nonzero(any_wall):
                 # Steer along the wall (drop the outward part of forward) and push
                 # inward, harder the closer the wall.
-                np.multiply(dist, wall_gain, out=tmp3)
-                tmp3 += 2.0
+                mul(dist, gain3, out=tmp3)
+                tmp3 += two3
                 tmp3 += facing
                 tmp3 *= seen
                 tmp3 *= sgn
-                np.copyto(wall_dir, fwd - (tmp3 if aligned else R @ tmp3), where=any_wall)
-                np.copyto(wall_until, memory + t, where=any_wall)
+                sub(fwd, tmp3 if aligned else R @ tmp3, out=tmp3b)
+                copyto(wall_dir, tmp3b, where=any_wall)
+                add(memory, t_now, out=t1)
+                copyto(wall_until, t1, where=any_wall)
             if obstacles is not None:  # seen like walls: steer along, push away
                 od, on = obstacles.sample(pos.T)
                 on = on.T
                 into = -(fwd * on).sum(axis=0)
                 seen_o = (od < view) & (into > facing_min)
                 if seen_o.any():
-                    turn = (into + 2.0 + od * wall_gain) * on
+                    turn = (into + 2.0 + od * gain3[0]) * on
                     base = np.where(any_wall, wall_dir, fwd)
-                    np.copyto(wall_dir, base + turn, where=seen_o)
-                    np.copyto(wall_until, memory + t, where=seen_o)
-            mode_b = wall_until > t
+                    copyto(wall_dir, base + turn, where=seen_o)
+                    copyto(wall_until, memory + t, where=seen_o)
+            np.greater(wall_until, t_now, out=mode_b)
             target_dir = wall_dir
         if m_food and alive.any():  # eating is contact: checked every step
             fpos = food.at(t)
@@ -654,77 +699,75 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
             next_decision[idx] += interval_steps[idx]
             next_due = int(next_decision.min())
             X[_MODULE] = module
-            acc = module == ACCELERATE
-            any_acc = bool(acc.any())
-            g_speed, g_pitch, g_yaw = acc * gain_v, acc * gain_w, acc * -gain_w
+            np.equal(module, ACCELERATE, out=acc)
+            any_acc = bool(nonzero(acc))
+            mul(acc, gain_v, out=g_speed)
+            mul(acc, gain_w, out=g_pitch)
+            np.negative(g_pitch, out=g_yaw)
             bvw[0] = bv_table[rows, module]
             bvw[1] = bw_table[rows, module]
 
         # -- layer 3-4: motion generation and actuator --------------------------------
         if any_acc:
             # Posture control bias (balance sense) and target aiming shift theta/phi.
-            np.multiply(posture_bias, pitch, out=OFF[0])
-            OFF[0] += r_theta
-            OFF[1] = r_phi
-            tgt = acc & mode_b
-            if tgt.any():
-                _aim(target_dir, tgt, cos_a, sin_a, w, lead, max_steer, OFF)
+            mul(posture_bias, pitch, out=off0)
+            off0 += r_theta
+            copyto(off1, r_phi)
+            np.logical_and(acc, mode_b, out=tgt)
+            if nonzero(tgt):
+                aim(target_dir, tgt)
             if bias is not None:
                 share = (acc & ~tgt) * np.minimum(np.sqrt((bias * bias).sum(axis=0)), 1.0)
-                _aim(bias, share, cos_a, sin_a, w, lead, max_steer, OFF)
-            np.maximum(OFF, -MAX_OFF, out=OFF)
-            np.minimum(OFF, MAX_OFF, out=OFF)
-            OFF += HALF_PI  # theta and phi, eqs. 3-4
+                aim(bias, share)
+            vmax(OFF, neg_max_off2, out=OFF)
+            vmin(OFF, max_off2, out=OFF)
+            OFF += half_pi2  # theta and phi, eqs. 3-4
             f_now = force * (1.0 + boost * fear) if startle_on else force
             np.cos(OFF, out=trig)  # cos theta, cos phi
             np.sin(OFF, out=OFF)  # sin theta, sin phi
             # eq. 6: paper y (up) pitches the fish (eqs. 9, 11).
-            np.multiply(trig[0], f_now, out=d_w[1])
-            d_w[1] *= g_pitch
+            mul(trig0, f_now, out=dw1)
+            dw1 *= g_pitch
             # eq. 5: paper x (right) yaws the fish to the right.
-            np.multiply(OFF[0], f_now, out=t2)  # |F| sin theta
-            np.multiply(t2, trig[1], out=d_w[0])
-            d_w[0] *= g_yaw
+            mul(off0, f_now, out=t2)  # |F| sin theta
+            mul(t2, trig1, out=dw0)
+            dw0 *= g_yaw
             # eq. 7: paper z, thrust along the body axis (eqs. 8, 10).
-            np.multiply(t2, OFF[1], out=d_speed)
+            mul(t2, off1, out=d_speed)
             d_speed *= g_speed
-        if any_acc:
             speed += d_speed
             w += d_w
         # Glide, cruise and brake: drag D = C_D rho u^2 S / 2 (eqs. 12-16) on speed and
         # on angular speed. Coefficients are >= 0 by validation, so only the bound
         # D dt <= 1 is needed.
-        np.multiply(motion, motion, out=sq)
-        sq[1] += sq[2]
-        sq[0:2] *= bvw
-        np.minimum(sq[0:2], 1.0, out=sq[0:2])
-        np.subtract(1.0, sq[0:2], out=sq[0:2])
-        speed *= sq[0]
-        w *= sq[1]
+        mul(motion, motion, out=sq)
+        sq1 += sq2
+        sq01 *= bvw
+        vmin(sq01, one2, out=sq01)
+        sub(one2, sq01, out=sq01)
+        speed *= sq0
+        w *= sq1
         # Physical constraints: maximum speed and angular speed.
         cap = max_speed * (1.0 + speed_boost * fear) if startle_on else max_speed
-        np.maximum(speed, 0.0, out=speed)
-        np.minimum(speed, cap, out=speed)
+        vmax(speed, zero1, out=speed)
+        vmin(speed, cap, out=speed)
         np.hypot(w_yaw, w_pitch, out=t1)
-        np.maximum(t1, max_w, out=t1)
+        vmax(t1, max_w, out=t1)
         np.divide(max_w, t1, out=t1)
         w *= t1
 
         # -- layer 5: move the body and beat the fin (eqs. 17-18) ----------------------
-        np.copyto(prev, X[:_LERP])
-        np.multiply(w, dt, out=trig)
+        copyto(prev, X_lerp)
+        mul(w, dt2, out=trig)
         angles += trig
         np.abs(pitch, out=t1)
-        np.copyto(w_pitch, 0.0, where=t1 > max_pitch)
-        np.maximum(pitch, -max_pitch, out=pitch)
-        np.minimum(pitch, max_pitch, out=pitch)
-        np.cos(angles, out=cos_a)  # the attitude() of the new angles, inline
-        np.sin(angles, out=sin_a)
-        np.multiply(cos_a[1], cos_a[0], out=fwd[0])
-        np.multiply(cos_a[1], sin_a[0], out=fwd[1])
-        fwd[2] = sin_a[1]
-        np.multiply(speed, dt, out=t1)
-        np.multiply(kf, t1, out=rates)  # fin phase (eq. 17) and position
+        np.greater(t1, max_pitch, out=bt1)
+        copyto(w_pitch, zero1, where=bt1)
+        vmax(pitch, neg_max_pitch, out=pitch)
+        vmin(pitch, max_pitch, out=pitch)
+        attitude()
+        mul(speed, dt1, out=t1)
+        mul(kf, t1, out=rates)  # fin phase (eq. 17) and position
         moved_rows += rates
         # Hard constraints where the soft steering failed: no two fish interpenetrate,
         # no fish enters an obstacle or leaves the tank. Each use is counted.
@@ -740,26 +783,27 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
                 pos += (np.maximum(obstacle_gap - od, 0.0) * inside) * on.T
         to_local()
         np.abs(local, out=tmp3)
-        np.greater(tmp3, lim_col, out=out3)
-        if out3.any():
+        np.greater(tmp3, lim3, out=out3)
+        if nonzero(out3):
             outside = out3.any(axis=0)
             contained += outside
-            np.maximum(local, -lim_col, out=local)
-            np.minimum(local, lim_col, out=local)
-            np.copyto(pos, local + c_col if aligned else R @ local + c_col, where=outside)
+            vmax(local, neg_lim3, out=local)
+            vmin(local, lim3, out=local)
+            copyto(pos, local + c3 if aligned else R @ local + c3, where=outside)
 
         # -- sample the output instants that fall in [t, t + dt] -----------------------
         j0, j1 = bounds[step], bounds[step + 1]
         if j1 > j0:
             if j1 == j0 + 1:
                 o = OUT[j0]
-                np.subtract(X[:_LERP], prev, out=o[:_LERP])
-                o[:_LERP] *= s_frac[j0]
-                o[:_LERP] += prev
+                o_lerp = o[:_LERP]
+                sub(X_lerp, prev, out=o_lerp)
+                o_lerp *= s_frac[j0]
+                o_lerp += prev
                 o[_LERP:] = X[_LERP:]
             else:
                 fr = s_frac[j0:j1][:, None, None]
-                OUT[j0:j1, :_LERP] = prev + (X[:_LERP] - prev) * fr
+                OUT[j0:j1, :_LERP] = prev + (X_lerp - prev) * fr
                 OUT[j0:j1, _LERP:] = X[_LERP:]
         if progress is not None and step % report_every == 0:
             if progress(step / total_steps) is False:
