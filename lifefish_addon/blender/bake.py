@@ -67,7 +67,8 @@ __all__ = [
     "baked_bones", "body_bones", "bone_side", "channels_for", "clear", "collect",
     "curve_points", "fin_data_path", "find_fin_bone", "fish_params", "frame_range",
     "is_animated", "kind", "looks_like_fin", "map_channels", "obstacle_collection",
-    "obstacle_grid", "owned_channels", "parent_space", "plan", "rest_basis", "scene_fps",
+    "obstacle_grid", "owned_channels", "parent_space", "plan", "progress_shares",
+    "rest_basis", "scene_fps",
     "simulate_plan", "tank_of", "unit_scale", "write",
 ]
 
@@ -308,8 +309,27 @@ def _result(p: Plan, res, warnings, t0) -> BakeResult:
                       warnings, time.perf_counter() - t0, contained)
 
 
-# Shares of the progress bar: planning, simulating (with mapping), writing.
-PLAN_SHARE, SIM_SHARE = 0.02, 0.73
+# Cost model of a bake, fitted to benchmarks/bench.py on the reference machine (only the
+# ratios matter): seconds per simulation step, per step and fish, per key, per fish.
+_STEP_S, _FISH_STEP_S, _KEY_S, _FISH_WRITE_S = 1.2e-4, 0.7e-6, 0.28e-6, 0.6e-3
+
+
+def progress_shares(n_fish: int, n_steps: int, n_keys: int,
+                    plan_seconds: float = 0.0) -> tuple[float, float]:
+    """Shares of the progress bar for planning and for simulating (writing the keys takes
+    the rest), in proportion to the time each is expected to take, so the bar moves at
+    a steady pace for a 10-fish tank (all simulation) and a 5000-fish reef (mostly keys).
+    """
+    sim = n_steps * (_STEP_S + _FISH_STEP_S * n_fish)
+    write = n_keys * _KEY_S + n_fish * _FISH_WRITE_S
+    total = max(plan_seconds + sim + write, 1e-9)
+    return plan_seconds / total, sim / total
+
+
+def _shares(p: Plan, plan_seconds: float) -> tuple[float, float]:
+    steps = int(round((len(p.frames) - 1) / p.fps / p.dt)) + 1
+    channels = sum(7 + (j.fin_bone is not None) + len(j.bones) for j in p.jobs)
+    return progress_shares(len(p.jobs), steps, channels * len(p.frames), plan_seconds)
 
 
 def bake(scene, objects=None, *, progress=None) -> BakeResult:
@@ -324,14 +344,15 @@ def bake(scene, objects=None, *, progress=None) -> BakeResult:
     else:
         objects, warnings = list(objects), []
     p = plan(scene, objects)
-    if progress is not None and progress(PLAN_SHARE) is False:
+    plan_share, sim_share = _shares(p, time.perf_counter() - t0)
+    if progress is not None and progress(plan_share) is False:
         from ..core.simulate import SimCancelled
         raise SimCancelled("bake cancelled")
     sim_progress = None if progress is None else \
-        (lambda f: progress(PLAN_SHARE + SIM_SHARE * f))
+        (lambda f: progress(plan_share + sim_share * f))
     res = simulate_plan(p, sim_progress)
     chans = map_channels(p, res)
-    done = PLAN_SHARE + SIM_SHARE
+    done = plan_share + sim_share
     write(p, chans, None if progress is None else (lambda f: progress(done + (1 - done) * f)))
     return _result(p, res, warnings, t0)
 
@@ -352,7 +373,8 @@ class BakeJob:
             warnings = [*warnings, *found]
         self.warnings = list(warnings)
         self.plan = plan(scene, list(objects))
-        self.fraction = PLAN_SHARE
+        self.plan_share, self.sim_share = _shares(self.plan, time.perf_counter() - self.t0)
+        self.fraction = self.plan_share
         self.state = "planned"
         self.result: BakeResult | None = None
         self.error: BaseException | None = None
@@ -362,7 +384,7 @@ class BakeJob:
         self._thread: threading.Thread | None = None
 
     def _progress(self, f: float) -> bool:
-        self.fraction = PLAN_SHARE + SIM_SHARE * f
+        self.fraction = self.plan_share + self.sim_share * f
         return not self._cancel.is_set()
 
     def _run(self) -> None:
@@ -420,7 +442,7 @@ class BakeJob:
             self._writer.rollback()
             self.error, self.state = e, "failed"
             return self.state
-        done = PLAN_SHARE + SIM_SHARE
+        done = self.plan_share + self.sim_share
         self.fraction = done + (1 - done) * f
         if self._writer.finished:
             self._writer.commit()

@@ -334,6 +334,18 @@ def test_progress_is_truthful_and_reaches_the_end(lf):
     assert len(seen) > 20 and all(o.lifefish.baked for o in fish)
 
 
+def test_progress_shares_follow_where_the_time_goes(lf):
+    shares = lf.bake.progress_shares
+    # A 10-fish tank for a minute at 24 fps is nearly all simulation ...
+    plan_s, sim_s = shares(10, 3601, 10 * 8 * 1441)
+    assert plan_s == 0 and sim_s > 0.8
+    # ... a 5000-fish reef for 10 s mostly key writing; a slow plan takes its share.
+    plan_s, sim_s = shares(5000, 601, 5000 * 8 * 241, plan_seconds=1.5)
+    assert 0.1 < plan_s < 0.2 and sim_s < 0.4 and 1 - plan_s - sim_s > 0.45
+    # The benchmark's 100 x 60 s bake: about two thirds simulation.
+    assert 0.55 < shares(100, 3601, 100 * 8 * 1441)[1] < 0.8
+
+
 @pytest.mark.parametrize("when", ["simulating", "writing"])
 def test_bake_job_cancel_leaves_the_scene_as_it_was(lf, when):
     fish = _cancel_scene(lf, True)
