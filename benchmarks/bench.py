@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 SIM_CASES = [(1, 60), (10, 60), (100, 60), (1000, 60), (5000, 10)]
-BAKE_CASES = [(10, 60), (100, 60), (1000, 60), (5000, 10)]
+BAKE_CASES = [(10, 60), (100, 10), (100, 60), (100, 300), (1000, 60), (5000, 10)]
 FPS = 24
 
 
@@ -88,8 +88,9 @@ def _school(n: int, seconds: float):
     return scene, fish
 
 
-def case_bake(n: int, seconds: float, reference: bool) -> dict:
-    """Bake n fish: simulate / map / write split, plus the reference writers."""
+def case_bake(n: int, seconds: float, insert_reference: bool) -> dict:
+    """Bake n fish: simulate / map / write split, a re-bake and the raw bulk writes of
+    the same keys; with ``insert_reference`` also ``keyframe_insert`` for them."""
     import bpy
     import numpy as np
 
@@ -111,29 +112,31 @@ def case_bake(n: int, seconds: float, reference: bool) -> dict:
     out = {"case": "bake", "fish": n, "seconds": seconds, "keys": n_keys,
            "plan_s": t1 - t0, "simulate_s": t2 - t1, "map_s": t3 - t2, "write_s": t4 - t3,
            "total_s": t4 - t0, "peak_mb": _peak_mb()}
-    if reference:
-        # The animator's loop: bake again over the existing bake (replaces its keys).
-        t_re = time.perf_counter()
-        bake.bake(scene, fish)
-        out["rebake_s"] = time.perf_counter() - t_re
-        frames = p.frames
-        # Raw bulk writes of the same arrays on fresh objects: the floor for any bake.
-        raw_objs = [bpy.data.objects.new(f"Raw.{i}", o.data) for i, o in enumerate(fish)]
-        for o in raw_objs:
-            scene.collection.objects.link(o)
-        t5 = time.perf_counter()
-        for o, c in zip(raw_objs, chans):
-            o.animation_data_create()
-            o.animation_data.action = bpy.data.actions.new(o.name)
-            fcs = keys.channelbag_fcurves(o, create=True)
-            for (path, index), vals in c.items():
-                fc = fcs.new(path, index=index)
-                fc.keyframe_points.add(len(frames))
-                co = np.empty(2 * len(frames), dtype=np.float32)
-                co[0::2], co[1::2] = frames, vals
-                fc.keyframe_points.foreach_set("co", co)
-                fc.update()
-        out["raw_foreach_set_s"] = time.perf_counter() - t5
+    # The animator's loop: bake again over the existing bake (replaces its keys).
+    t_re = time.perf_counter()
+    bake.bake(scene, fish)
+    out["rebake_s"] = time.perf_counter() - t_re
+    frames = p.frames
+    # Raw bulk writes of the same arrays on fresh objects: the floor for any bake.
+    raw_objs = [bpy.data.objects.new(f"Raw.{i}", o.data) for i, o in enumerate(fish)]
+    for o in raw_objs:
+        scene.collection.objects.link(o)
+    t5 = time.perf_counter()
+    for o, c in zip(raw_objs, chans):
+        o.animation_data_create()
+        o.animation_data.action = bpy.data.actions.new(o.name)
+        fcs = keys.channelbag_fcurves(o, create=True)
+        for (path, index), vals in c.items():
+            fc = fcs.new(path, index=index)
+            fc.keyframe_points.add(len(frames))
+            co = np.empty(2 * len(frames), dtype=np.float32)
+            co[0::2], co[1::2] = frames, vals
+            fc.keyframe_points.foreach_set("co", co)
+            fc.update()
+    out["raw_foreach_set_s"] = raw = time.perf_counter() - t5
+    out["bake_over_raw"] = out["total_s"] / raw
+    out["beyond_raw"] = (out["total_s"] - raw) / raw
+    if insert_reference:
         # keyframe_insert on a subset of the same keys, scaled per key (it is linear).
         sub = max(1, n // 20)
         ki_objs = [bpy.data.objects.new(f"KI.{i}", o.data) for i, o in enumerate(fish[:sub])]
@@ -157,7 +160,6 @@ def case_bake(n: int, seconds: float, reference: bool) -> dict:
         out["keyframe_insert_s"] = ki * n_keys / ki_keys
         out["keyframe_insert_measured_keys"] = ki_keys
         out["speedup_vs_keyframe_insert"] = out["keyframe_insert_s"] / out["total_s"]
-        out["bake_over_raw"] = out["total_s"] / out["raw_foreach_set_s"]
     return out
 
 
@@ -187,19 +189,18 @@ def markdown(rows: list[dict]) -> str:
                          f"{r['fish_steps_per_s']:.3g} | {r['us_per_fish_step']:.3g} | "
                          f"{r['peak_mb']:.0f} |")
     lines += ["", "| bake | fish | seconds | keys | plan | simulate | map | write | total (s) | "
-              "re-bake (s) | raw foreach_set (s) | keyframe_insert (s) | speed-up | total/raw "
-              "| peak MB |",
-              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "re-bake (s) | raw foreach_set (s) | total/raw | beyond raw / raw | "
+              "keyframe_insert (s) | speed-up | peak MB |",
+              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         if r.get("case") == "bake" and "error" not in r:
-            ref = (f"{r['rebake_s']:.2f} | {r['raw_foreach_set_s']:.2f} | "
-                   f"{r['keyframe_insert_s']:.1f} | "
-                   f"{r['speedup_vs_keyframe_insert']:.0f}x | {r['bake_over_raw']:.2f} |"
-                   if "rebake_s" in r else "- | - | - | - | - |")
+            ki = (f"{r['keyframe_insert_s']:.1f} | {r['speedup_vs_keyframe_insert']:.0f}x |"
+                  if "keyframe_insert_s" in r else "- | - |")
             lines.append(f"| bake | {r['fish']} | {r['seconds']:g} | {r['keys']:,} | "
                          f"{r['plan_s']:.2f} | {r['simulate_s']:.2f} | {r['map_s']:.2f} | "
-                         f"{r['write_s']:.2f} | "
-                         f"{r['total_s']:.2f} | {ref} {r['peak_mb']:.0f} |")
+                         f"{r['write_s']:.2f} | {r['total_s']:.2f} | {r['rebake_s']:.2f} | "
+                         f"{r['raw_foreach_set_s']:.2f} | {r['bake_over_raw']:.2f} | "
+                         f"{r['beyond_raw']:.2f} | {ki} {r['peak_mb']:.0f} |")
     for r in rows:
         if "error" in r:
             lines.append(f"\n{r['case']} failed: {r['error']}")
@@ -217,7 +218,8 @@ def main() -> int:
     args = ap.parse_args()
     if args.case:
         kind, n, secs = args.case[0], int(args.case[1]), float(args.case[2])
-        r = case_sim(n, secs) if kind == "sim" else case_bake(n, secs, n <= 100)
+        r = case_sim(n, secs) if kind == "sim" else case_bake(n, secs,
+                                                              n <= 100 and secs <= 60)
         print(json.dumps(r))
         return 0
     rows = []

@@ -87,11 +87,14 @@ def test_bake_keys_every_frame_with_simulator_values(lf):
         assert o.pose.bones["caudal_fin"].rotation_mode == "XYZ"
 
 
-def test_linear_keys_option(lf):
+def test_linear_keys_and_sensing_interval_options(lf):
     scenes.short_range(end=24)
     tank, fish = make_school(lf, count=1)
-    res = expected(lf, fish, tank)
-    bpy.context.scene.lifefish.key_interpolation = "LINEAR"
+    st = bpy.context.scene.lifefish
+    st.key_interpolation = "LINEAR"
+    st.sense_interval = 50.0  # ms
+    assert lf.bake.plan(bpy.context.scene, fish).sense_interval == 0.05
+    res = expected(lf, fish, tank)  # simulate() with the scene's settings, 50 ms included
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
     o = fish[0]
     f, v = scenes.fcurve_values(o, "location", 1)
