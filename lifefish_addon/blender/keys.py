@@ -327,8 +327,38 @@ def snapshot(obj, channels) -> Snapshot:
     return snap
 
 
-def restore(snap: Snapshot) -> None:
-    """Put a snapshot back: old keys restored, curves/actions/slots made since removed."""
+def remove_ids(ids) -> None:
+    """Delete data-blocks in one pass. Removing them one by one scans the whole file for
+    users each time, which is quadratic for a school of thousands of fish."""
+    ids = [i for i in ids if i is not None]
+    if ids:
+        bpy.data.batch_remove(ids)
+
+
+def discard_all(snaps) -> None:
+    """``Snapshot.discard`` for many snapshots at once (see ``remove_ids``)."""
+    remove_ids([s.backup for s in snaps])
+    for s in snaps:
+        s.backup = None
+
+
+def restore_all(snaps) -> None:
+    """``restore`` many snapshots (in reverse order), removing what they free at once."""
+    unused: list = []
+    try:
+        for snap in reversed(list(snaps)):
+            restore(snap, unused)
+    finally:
+        remove_ids(unused)
+        discard_all(snaps)
+
+
+def restore(snap: Snapshot, unused: list | None = None) -> None:
+    """Put a snapshot back: old keys restored, curves/actions/slots made since removed.
+
+    With ``unused``, actions to delete and the backup are appended to it for one
+    ``remove_ids`` by the caller instead of being deleted here.
+    """
     obj = snap.obj
     ad = obj.animation_data
     try:
@@ -338,7 +368,10 @@ def restore(snap: Snapshot) -> None:
         if action is not None and action != snap.action:
             ad.action = None  # an action the write created
             if action.users == 0:
-                bpy.data.actions.remove(action)
+                if unused is None:
+                    bpy.data.actions.remove(action)
+                else:
+                    unused.append(action)
             action = None
         if action is not None:
             curves = channelbag_fcurves(obj)
@@ -362,4 +395,5 @@ def restore(snap: Snapshot) -> None:
         if not snap.had_anim:
             obj.animation_data_clear()
     finally:
-        snap.discard()
+        if unused is None:
+            snap.discard()

@@ -7,7 +7,6 @@ import json
 import time
 from typing import TYPE_CHECKING
 
-import bpy
 import numpy as np
 
 from . import keys
@@ -209,15 +208,16 @@ class Writer:
         return self.fraction
 
     def commit(self) -> None:
-        for _obj, snap, _state in self.done:
-            snap.discard()
+        keys.discard_all([snap for _obj, snap, _state in self.done])
         self.done, self.closed = [], True
 
     def rollback(self) -> None:
-        for obj, snap, state in reversed(self.done):
-            keys.restore(snap)
-            _load_state(obj, state)
-        self.done, self.closed = [], True
+        try:
+            keys.restore_all([snap for _obj, snap, _state in self.done])
+        finally:
+            for obj, _snap, state in reversed(self.done):
+                _load_state(obj, state)
+            self.done, self.closed = [], True
 
 
 def write(plan: Plan, channels: list[dict], progress=None) -> None:
@@ -239,7 +239,8 @@ def write(plan: Plan, channels: list[dict], progress=None) -> None:
 
 def clear(objects) -> list[str]:
     """Remove exactly the keys the bake wrote and restore each fish's own transform."""
-    cleared = []
+    cleared: list[str] = []
+    unused: list = []  # emptied actions, deleted together at the end
     for obj in objects:
         lf = obj.lifefish
         if not lf.baked or obj.library is not None:
@@ -266,7 +267,7 @@ def clear(objects) -> list[str]:
             action = ad.action
             ad.action = None
             if action.users == 0:
-                bpy.data.actions.remove(action)
+                unused.append(action)
             if not len(ad.drivers) and not len(ad.nla_tracks):
                 obj.animation_data_clear()
         lf.baked = False
@@ -275,4 +276,5 @@ def clear(objects) -> list[str]:
         lf.baked_bones = ""
         lf.created_action = False
         cleared.append(obj.name)
+    keys.remove_ids(unused)
     return cleared

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import MISSING, asdict, dataclass, field, fields
+from dataclasses import MISSING, dataclass, field, fields
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -338,12 +338,10 @@ class FishParams:
 
     def to_dict(self) -> dict:
         """Plain nested dict (matrices as nested lists), as written to JSON."""
-        d = asdict(self)
-        for g in d.values():
-            if isinstance(g, dict):
-                for k, v in g.items():
-                    if isinstance(v, tuple):
-                        g[k] = [list(r) for r in v]
+        d: dict = {"name": self.name, "description": self.description}
+        for gname in GROUPS:
+            d[gname] = {k: [list(r) for r in v] if isinstance(v, tuple) else v
+                        for k, v in vars(getattr(self, gname)).items()}
         return d
 
     @classmethod
