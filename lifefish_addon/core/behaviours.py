@@ -1,12 +1,18 @@
 """Behaviours beyond the paper, as pure array functions the simulation loop calls.
 
 They bias the two-stage core (force direction, module selection); they never replace
-it. Neighbour queries are all-pairs, O(N^2) per step, and run only when schooling is on.
+it. They run only when schooling is on. Neighbours are all pairs (every fish in range
+counts, as the model says), computed with matrix products in blocks; overlapping pairs
+of a big school are found on a grid (``neighbours.close_pairs``).
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from .neighbours import close_pairs
+
+GRID_ABOVE = 256  # schools larger than this find overlapping pairs on a grid
 
 
 def unit(v: np.ndarray) -> np.ndarray:
@@ -16,27 +22,70 @@ def unit(v: np.ndarray) -> np.ndarray:
 
 
 def social_direction(pos: np.ndarray, fwd: np.ndarray, P: dict, cos_half_fov: np.ndarray,
-                     see_all: np.ndarray) -> np.ndarray:
-    """Separation + alignment + attraction from the neighbours each fish sees (n, 3)."""
-    rel = pos[None, :, :] - pos[:, None, :]  # rel[i, j] = p_j - p_i
-    d = np.linalg.norm(rel, axis=2)
-    np.fill_diagonal(d, np.inf)
-    cosang = np.einsum("ijk,ik->ij", rel, fwd) / np.maximum(d, 1e-12)
-    seen = (d < P["neighbour_range"][:, None]) & (see_all[:, None]
-                                                  | (cosang > cos_half_fov[:, None]))
-    count = seen.sum(axis=1)
-    has = count > 0
+                     see_all: np.ndarray, block: int = 512) -> np.ndarray:
+    """Separation + alignment + attraction from the neighbours each fish sees (n, 3).
+
+    All pairs, ``block`` fish at a time against the whole school: distances and view
+    angles come from matrix products (|p_j - p_i|^2 = |p_i|^2 + |p_j|^2 - 2 p_i.p_j),
+    so the (n, n, 3) differences are never built and memory stays O(block * n).
+    """
+    n = len(pos)
     out = np.zeros_like(pos)
-    if not has.any():
-        return out
-    w = seen / np.maximum(count, 1)[:, None]
-    close = seen & (d < 2.0 * P["min_distance"][:, None] * P["body_length"][:, None])
-    away = -np.einsum("ij,ijk->ik", close / np.maximum(d, 1e-12) ** 2, rel)
-    out += P["separation"][:, None] * unit(away)
-    out += P["alignment"][:, None] * unit(w @ fwd) * has[:, None]
-    centre = w @ pos
-    out += P["attraction"][:, None] * unit(centre - pos) * has[:, None]
+    sq = np.einsum("ij,ij->i", pos, pos)
+    own = np.einsum("ij,ij->i", pos, fwd)  # p_i . f_i
+    near_close = 2.0 * P["min_distance"] * P["body_length"]
+    sparse = n > GRID_ABOVE  # separation from the few close pairs, found on a grid
+    if sparse:
+        out += P["separation"][:, None] * unit(_away(pos, fwd, P, cos_half_fov, see_all,
+                                                     near_close))
+    for a in range(0, n, block):
+        b = min(n, a + block)
+        p_i, rows = pos[a:b], np.arange(b - a)
+        d = p_i @ pos.T  # becomes the distance matrix, in place
+        d *= -2.0
+        d += sq[a:b, None]
+        d += sq[None, :]
+        np.maximum(d, 1e-24, out=d)
+        np.sqrt(d, out=d)
+        d[rows, a + rows] = np.inf
+        ahead = fwd[a:b] @ pos.T  # becomes the cosine of the angle off the heading
+        ahead -= own[a:b, None]
+        ahead /= d
+        seen = ahead > cos_half_fov[a:b, None]
+        seen |= see_all[a:b, None]
+        seen &= d < P["neighbour_range"][a:b, None]
+        count = np.count_nonzero(seen, axis=1)
+        has = count > 0
+        if not has.any():
+            continue
+        inv = (1.0 / np.maximum(count, 1))[:, None]
+        w = seen.astype(np.float64)
+        # sum_j w_ij (p_j - p_i) / count and the mean heading, as products with the school.
+        centre = (w @ pos) * inv - has[:, None] * p_i
+        heading = (w @ fwd) * inv
+        part = (P["alignment"][a:b, None] * unit(heading) * has[:, None]
+                + P["attraction"][a:b, None] * unit(centre) * has[:, None])
+        if not sparse:
+            c = seen & (d < near_close[a:b, None])
+            c = np.divide(c, d * d, out=np.zeros_like(d), where=c)
+            away = -(c @ pos - c.sum(axis=1)[:, None] * p_i)  # -sum_j c_ij (p_j - p_i)
+            part += P["separation"][a:b, None] * unit(away)
+        out[a:b] += part
     return out
+
+
+def _away(pos, fwd, P, cos_half_fov, see_all, near_close) -> np.ndarray:
+    """-sum_j (p_j - p_i) / d_ij^2 over the seen neighbours closer than ``near_close``."""
+    n = len(pos)
+    i, j = close_pairs(pos, float(near_close.max()))
+    rel = pos[j] - pos[i]
+    d = np.sqrt(np.maximum(np.einsum("ij,ij->i", rel, rel), 1e-24))
+    ok = (d < near_close[i]) & (d < P["neighbour_range"][i]) & (
+        see_all[i] | (np.einsum("ij,ij->i", rel, fwd[i]) / d > cos_half_fov[i]))
+    i, rel, d = i[ok], rel[ok], d[ok]
+    wgt = -1.0 / (d * d)
+    return np.stack([np.bincount(i, weights=wgt * rel[:, k], minlength=n)
+                     for k in range(3)], axis=1)
 
 
 def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -44,6 +93,31 @@ def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndar
 
     Returns the new positions and, per fish, whether it was pushed.
     """
+    n = len(pos)
+    if n <= GRID_ABOVE:
+        return _separate_all_pairs(pos, min_dist)
+    i, j = close_pairs(pos, float(min_dist.max()))
+    rel = pos[i] - pos[j]  # p_i - p_j
+    d = np.linalg.norm(rel, axis=1)
+    need = np.maximum(min_dist[i], min_dist[j])
+    hit = d < need
+    if not hit.any():
+        return pos, np.zeros(n, dtype=bool)
+    i, j, rel, d = i[hit], j[hit], rel[hit], d[hit]
+    deficit = need[hit] - d
+    # Coincident fish: separate along a fixed axis so the result stays deterministic.
+    dirs = np.where((d > 1e-12)[:, None], rel / np.maximum(d, 1e-12)[:, None],
+                    np.sign(i - j)[:, None] * np.array([0.0, 0.0, 1.0]))
+    # Half the deficit each, scaled down by the number of overlaps so pushes don't pile up.
+    k = np.bincount(i, minlength=n)
+    push = np.stack([np.bincount(i, weights=0.5 * deficit * dirs[:, c], minlength=n)
+                     for c in range(3)], axis=1) / np.sqrt(np.maximum(k, 1))[:, None]
+    return pos + push, k > 0
+
+
+def _separate_all_pairs(pos: np.ndarray, min_dist: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """``separate`` for a small school, as (n, n) arrays."""
     rel = pos[:, None, :] - pos[None, :, :]  # rel[i, j] = p_i - p_j
     d = np.linalg.norm(rel, axis=2)
     need = np.maximum(min_dist[:, None], min_dist[None, :])
@@ -51,11 +125,9 @@ def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndar
     deficit = np.where(d < need, need - d, 0.0)
     if not deficit.any():
         return pos, np.zeros(len(pos), dtype=bool)
-    # Coincident fish: separate along a fixed axis so the result stays deterministic.
     dirs = np.where(d[:, :, None] > 1e-12, rel / np.maximum(d, 1e-12)[:, :, None],
                     np.sign(np.arange(len(pos))[:, None] - np.arange(len(pos))[None, :]
                             )[:, :, None] * np.array([0.0, 0.0, 1.0]))
-    # Half the deficit each, scaled down by the number of overlaps so pushes don't pile up.
     k = np.maximum((deficit > 0).sum(axis=1), 1)[:, None]
     push = np.einsum("ij,ijk->ik", deficit * 0.5, dirs) / np.sqrt(k)
     return pos + push, deficit.any(axis=1)
