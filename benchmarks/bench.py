@@ -23,6 +23,9 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 SIM_CASES = [(1, 60), (10, 60), (100, 60), (1000, 60), (5000, 10)]
+# Schooling reefs (neon tetras: every fish in range of every other), looking every step
+# and every 50 ms: (fish, seconds, sensing interval).
+SCHOOL_CASES = [(100, 60, 0.0), (1000, 10, 0.0), (1000, 10, 0.05), (5000, 2, 0.05)]
 BAKE_CASES = [(10, 60), (100, 10), (100, 60), (100, 300), (1000, 60), (5000, 10)]
 FPS = 24
 
@@ -31,7 +34,8 @@ def _peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def case_sim(n: int, seconds: float) -> dict:
+def case_sim(n: int, seconds: float, preset: str = "sapphire_devil",
+             sense: float = 0.0) -> dict:
     """Simulate n fish for seconds; fish-steps per second at the default step."""
     import numpy as np
 
@@ -39,13 +43,14 @@ def case_sim(n: int, seconds: float) -> dict:
     from lifefish_addon.core.simulate import SimConfig, Tank, simulate
 
     tank = Tank(np.eye(4), np.array([0.9, 0.45, 0.45]) * max(1.0, (n / 100) ** (1 / 3)))
-    cfg = SimConfig(tank=tank, fps=FPS, n_frames=int(seconds * FPS) + 1)
-    fp = load_preset("sapphire_devil")
+    cfg = SimConfig(tank=tank, fps=FPS, n_frames=int(seconds * FPS) + 1, sense_interval=sense)
+    fp = load_preset(preset)
     t0 = time.perf_counter()
     simulate([fp] * n, cfg)
     el = time.perf_counter() - t0
     steps = round(seconds / cfg.dt) + 1
-    return {"case": "sim", "fish": n, "seconds": seconds, "time_s": el,
+    return {"case": "sim", "preset": preset, "sense": sense, "fish": n, "seconds": seconds,
+            "time_s": el, "per_sim_second_s": el / seconds,
             "fish_steps_per_s": n * steps / el, "us_per_fish_step": el / (n * steps) * 1e6,
             "peak_mb": _peak_mb()}
 
@@ -184,9 +189,17 @@ def markdown(rows: list[dict]) -> str:
              "| simulation | fish | seconds | time (s) | fish-steps/s | us/fish-step | peak MB |",
              "|---|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
-        if r.get("case") == "sim" and "error" not in r:
+        if r.get("case") == "sim" and r.get("preset", "sapphire_devil") == "sapphire_devil" \
+                and "error" not in r:
             lines.append(f"| sim | {r['fish']} | {r['seconds']:g} | {r['time_s']:.2f} | "
                          f"{r['fish_steps_per_s']:.3g} | {r['us_per_fish_step']:.3g} | "
+                         f"{r['peak_mb']:.0f} |")
+    lines += ["", "| schooling (neon tetra) | fish | seconds | sensing (ms) | time (s) | "
+              "s per simulated s | peak MB |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        if r.get("case") == "sim" and r.get("preset") == "neon_tetra" and "error" not in r:
+            lines.append(f"| school | {r['fish']} | {r['seconds']:g} | {1000 * r['sense']:g} | "
+                         f"{r['time_s']:.2f} | {r['per_sim_second_s']:.3g} | "
                          f"{r['peak_mb']:.0f} |")
     lines += ["", "| bake | fish | seconds | keys | plan | simulate | map | write | total (s) | "
               "re-bake (s) | raw foreach_set (s) | total/raw | beyond raw / raw | "
@@ -218,8 +231,12 @@ def main() -> int:
     args = ap.parse_args()
     if args.case:
         kind, n, secs = args.case[0], int(args.case[1]), float(args.case[2])
-        r = case_sim(n, secs) if kind == "sim" else case_bake(n, secs,
-                                                              n <= 100 and secs <= 60)
+        if kind == "sim":
+            r = case_sim(n, secs)
+        elif kind == "school":
+            r = case_sim(n, secs, "neon_tetra", float(args.case[3]))
+        else:
+            r = case_bake(n, secs, n <= 100 and secs <= 60)
         print(json.dumps(r))
         return 0
     rows = []
@@ -228,6 +245,9 @@ def main() -> int:
                 if line.startswith("{")]
     for n, s in [] if args.from_log else SIM_CASES:
         rows.append(_run_case(["sim", str(n), str(s)]))
+        print(json.dumps(rows[-1]), flush=True)
+    for n, s, sense in [] if args.from_log else SCHOOL_CASES:
+        rows.append(_run_case(["school", str(n), str(s), str(sense)]))
         print(json.dumps(rows[-1]), flush=True)
     if not (args.sim_only or args.from_log):
         for n, s in BAKE_CASES:
