@@ -55,19 +55,24 @@ class _Progress:
             self.area.header_text_set(None)
 
 
-class LIFEFISH_OT_bake(Operator):
-    """Simulate the school once and key every enabled fish on every frame (Esc cancels)"""
+class _SceneOperator:
+    """Undoable, and available whenever there is a scene."""
 
-    bl_idname = "lifefish.bake"
-    bl_label = "Bake LifeFish"
     bl_options = {"REGISTER", "UNDO"}
-
-    selected_only: BoolProperty(name="Selected Only", default=False,
-                                description="Bake only the selected fish")
 
     @classmethod
     def poll(cls, context):
         return context.scene is not None
+
+
+class LIFEFISH_OT_bake(_SceneOperator, Operator):
+    """Simulate the school once and key every enabled fish on every frame (Esc cancels)"""
+
+    bl_idname = "lifefish.bake"
+    bl_label = "Bake LifeFish"
+
+    selected_only: BoolProperty(name="Selected Only", default=False,
+                                description="Bake only the selected fish")
 
     def _targets(self, context):
         if self.selected_only:
@@ -149,19 +154,14 @@ class LIFEFISH_OT_bake(Operator):
         self._finish(context)
 
 
-class LIFEFISH_OT_clear_bake(Operator):
+class LIFEFISH_OT_clear_bake(_SceneOperator, Operator):
     """Remove exactly the keys the bake wrote and restore each fish's own transform"""
 
     bl_idname = "lifefish.clear_bake"
     bl_label = "Clear LifeFish Bake"
-    bl_options = {"REGISTER", "UNDO"}
 
     selected_only: BoolProperty(name="Selected Only", default=False,
                                 description="Clear only the selected fish")
-
-    @classmethod
-    def poll(cls, context):
-        return context.scene is not None
 
     def execute(self, context):
         pool = context.selected_objects if self.selected_only else context.scene.objects
