@@ -13,10 +13,8 @@ from lifefish_addon.core.params import FishParams, save_preset  # noqa: E402
 
 
 def mk(name: str, desc: str, **groups) -> FishParams:
-    """A preset from the defaults, tank-sized for a ~6.5 cm fish, with group overrides."""
+    """A preset from the defaults (a ~6.5 cm fish in a 90 cm tank) with group overrides."""
     d = FishParams().to_dict()
-    d["actuator"]["max_speed"] = 0.2
-    d["senses"]["view_range"] = 0.15
     d["name"], d["description"] = name, desc
     for g, kv in groups.items():
         d[g].update(kv)

@@ -119,7 +119,7 @@ class Senses(_Group):
 
     fov: float = p(300.0, 1.0, 360.0, "deg", "Field of View",
                    "Full angle of the field of view around the forward axis")
-    view_range: float = p(0.12, 0.0, 100.0, "m", "View Range",
+    view_range: float = p(0.15, 0.0, 100.0, "m", "View Range",
                           "How far the fish sees walls and food")
     memory_time: float = p(1.0, 0.0, 60.0, "s", "Memory Time",
                            "How long a wall or food stays the target after it was last "
@@ -149,7 +149,7 @@ class Posture(_Group):
 class Actuator(_Group):
     """Physical constraints of the virtual actuator (section 4, layers 1 and 4)."""
 
-    max_speed: float = p(0.30, 0.0, 100.0, "m/s", "Max Speed", "Maximum swimming speed")
+    max_speed: float = p(0.20, 0.0, 100.0, "m/s", "Max Speed", "Maximum swimming speed")
     max_angular_speed: float = p(5.0, 0.0, 100.0, "rad/s", "Max Angular Speed",
                                  "Maximum angular speed (pitch and yaw together)")
 
