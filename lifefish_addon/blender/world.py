@@ -3,6 +3,7 @@ the obstacle distance grid."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import bpy
@@ -190,20 +191,40 @@ def obstacle_grid(scene, coll, tank, us: float, band: float):
 
     Distances come from a BVH tree of every obstacle (evaluated, world space), capped
     at ``band`` (m; beyond it a fish sees no obstacle); the sign from ray parity along
-    the grid's x lines, per closed mesh (open meshes are thin: unsigned distance).
+    the grid's x lines, per closed mesh (open meshes are thin: unsigned distance). A grid
+    made from the same meshes, tank and band in a recent bake is reused.
     """
-    from mathutils import Vector
-    from mathutils.bvhtree import BVHTree
-
-    from ..core import sdf
-    from ..core.simulate import SdfGrid
-
     dg = bpy.context.evaluated_depsgraph_get()
     meshes = [m for m in (_world_mesh(o, dg) for o in coll.all_objects
                           if o.name in scene.objects and o.type in
                           {"MESH", "CURVE", "SURFACE", "META", "FONT"}) if m is not None]
     if not meshes:
         return None
+    h = hashlib.blake2b(digest_size=16)
+    for co, tri, closed in meshes:
+        h.update(np.ascontiguousarray(co).tobytes())
+        h.update(np.ascontiguousarray(tri).tobytes())
+        h.update(bytes([closed]))
+    for x in (tank.matrix, tank.size, np.array([us, band, SDF_SPACING, MAX_SDF_CELLS])):
+        h.update(np.ascontiguousarray(x, dtype=np.float64).tobytes())
+    key = h.hexdigest()
+    if key not in _GRIDS:  # the animator's loop re-bakes with the same obstacles
+        while len(_GRIDS) >= 4:
+            _GRIDS.pop(next(iter(_GRIDS)))
+        _GRIDS[key] = _build_grid(meshes, tank, us, band)
+    return _GRIDS[key]
+
+
+_GRIDS: dict = {}  # obstacle grids of recent bakes, by the hash of what they were made from
+
+
+def _build_grid(meshes, tank, us: float, band: float):
+    from mathutils import Vector
+    from mathutils.bvhtree import BVHTree
+
+    from ..core import sdf
+    from ..core.simulate import SdfGrid
+
     corners = np.array([[x, y, z] for x in (-.5, .5) for y in (-.5, .5) for z in (-.5, .5)])
     world = corners * tank.size @ tank.matrix[:3, :3].T + tank.matrix[:3, 3]  # metres
     origin, spacing, shape = sdf.grid_layout(world.min(0) / us, world.max(0) / us,
@@ -215,8 +236,16 @@ def obstacle_grid(scene, coll, tank, us: float, band: float):
     tris = np.vstack([m[1] + o for m, o in zip(meshes, offs)])
     tree = BVHTree.FromPolygons(verts.tolist(), tris.tolist())
     near = tree.find_nearest
-    dist = np.array([r[3] if r[0] is not None else cap
-                     for r in map(near, pts.tolist(), [cap] * len(pts))])
+    # Only points within the cap of some mesh's bounding box can be nearer than the cap
+    # to it: the others are the cap without a query (most of the tank, usually).
+    box_lo = np.array([m[0].min(0) for m in meshes]) - cap
+    box_hi = np.array([m[0].max(0) for m in meshes]) + cap
+    ask = np.zeros(len(pts), dtype=bool)
+    for lo, hi in zip(box_lo, box_hi):
+        ask |= np.all((pts >= lo) & (pts <= hi), axis=1)
+    dist = np.full(len(pts), cap)
+    dist[ask] = [r[3] if r[0] is not None else cap
+                 for r in map(near, pts[ask].tolist(), [cap] * int(ask.sum()))]
     inside = np.zeros(len(pts), dtype=bool)
     ys, zs = sdf.line_coords(origin, spacing, shape)
     xs = origin[0] + spacing * np.arange(shape[0])

@@ -156,25 +156,28 @@ class SdfGrid:
         object.__setattr__(self, "grad", np.stack(np.gradient(v, float(self.spacing)), -1))
 
     def sample(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Trilinear distance (n,) and unit gradient (n, 3) at world points (n, 3)."""
+        """Trilinear distance (n,) and unit gradient (n, 3) at world points (n, 3).
+
+        The eight corners of every point's cell at once: one gather of values and
+        gradients, weights as products of the per-axis fractions.
+        """
         v = self.values
-        g = (points - self.origin) / self.spacing
         hi = np.array(v.shape) - 1
-        g = np.minimum(np.maximum(g, 0.0), hi)
-        i0 = np.minimum(np.floor(g).astype(np.int64), hi - 1)
+        g = np.minimum(np.maximum((points - self.origin) / self.spacing, 0.0), hi)
+        i0 = np.minimum(g.astype(np.int64), hi - 1)  # floor, as g >= 0
         f = g - i0
-        d = np.zeros(len(points))
-        grad = np.zeros((len(points), 3))
-        for corner in range(8):
-            o = [(corner >> a) & 1 for a in range(3)]
-            w = np.ones(len(points))
-            for a in range(3):
-                w = w * (f[:, a] if o[a] else 1.0 - f[:, a])
-            ix = (i0[:, 0] + o[0], i0[:, 1] + o[1], i0[:, 2] + o[2])
-            d += w * v[ix]
-            grad += w[:, None] * self.grad[ix]
+        _, ny, nz = v.shape
+        idx = ((i0[:, 0] * ny + i0[:, 1]) * nz + i0[:, 2])[:, None] + (
+            (_CORNERS[:, 0] * ny + _CORNERS[:, 1]) * nz + _CORNERS[:, 2])[None, :]
+        both = np.stack([1.0 - f, f], axis=2)  # (n, axis, 0 or 1)
+        w = both[:, 0, _CORNERS[:, 0]] * both[:, 1, _CORNERS[:, 1]] * both[:, 2, _CORNERS[:, 2]]
+        d = np.einsum("nc,nc->n", w, v.reshape(-1)[idx])
+        grad = np.einsum("nc,nck->nk", w, self.grad.reshape(-1, 3)[idx])
         grad /= np.maximum(np.linalg.norm(grad, axis=1), 1e-12)[:, None]
         return d, grad
+
+
+_CORNERS = np.array([[(c >> a) & 1 for a in range(3)] for c in range(8)], dtype=np.int64)
 
 
 @dataclass(frozen=True)

@@ -66,6 +66,23 @@ def test_obstacle_mesh_is_never_entered(lf):
     assert d.min() < 0.05  # ... and they do come close, so the check is not vacuous
 
 
+def test_obstacle_grid_is_reused_until_an_obstacle_changes(lf):
+    scenes.short_range(end=12)
+    scenes.tank()
+    rock = scenes.sphere(location=tuple(CENTRE), radius=0.05)
+    fish = school(lf, 1, avoid=(CENTRE, 0.05))
+    scene = bpy.context.scene
+    first = lf.bake.plan(scene, fish).obstacles
+    assert lf.bake.plan(scene, fish).obstacles is first  # the re-bake loop: no rebuild
+    rock.location.x += 0.1
+    bpy.context.view_layer.update()
+    moved = lf.bake.plan(scene, fish).obstacles
+    assert moved is not first
+    d_old, _ = first.sample(CENTRE[None] + [[0.1, 0, 0]])
+    d_new, _ = moved.sample(CENTRE[None] + [[0.1, 0, 0]])
+    assert d_old[0] > 0 > d_new[0]  # the rock's new centre is inside it only now
+
+
 def test_obstacle_collection_default_only_until_chosen(lf):
     scenes.short_range(end=12)
     scenes.tank()
