@@ -299,12 +299,18 @@ class BakeResult:
                 f"in {self.seconds:.1f} s")
 
 
+HELD_WARN_S = 0.25  # a fish held off the glass this long in total is worth a warning
+
+
 def _result(p: Plan, res, warnings, t0) -> BakeResult:
     contained = [int(c) for c in res.contained_count]
     warnings = warnings + p.warnings
-    if any(contained):
-        warnings.append("some fish touched the tank walls or obstacles and were held "
-                        f"out ({sum(contained)} steps); a larger view range avoids this")
+    held = np.asarray(contained) * p.dt  # seconds each fish spent held by the hard limits
+    worst = int(np.argmax(held))
+    if held[worst] >= HELD_WARN_S:
+        warnings.append(f"'{p.jobs[worst].obj.name}' pressed against the tank walls or an "
+                        f"obstacle for {held[worst]:.1f} s ({np.count_nonzero(held)} fish "
+                        "touched): a larger View Range (Senses) avoids this")
     return BakeResult([j.obj.name for j in p.jobs], (int(p.frames[0]), int(p.frames[-1])),
                       warnings, time.perf_counter() - t0, contained)
 

@@ -321,3 +321,17 @@ def test_sample_aquarium_add_school_and_bake(lf):
     tail = shapes[0][:, 0] < np.percentile(shapes[0][:, 0], 10)
     spread = np.ptp([s[tail, 1].mean() for s in shapes])
     assert spread > 1e-4
+
+
+def test_wall_warning_names_the_fish_only_when_it_shows(lf):
+    scenes.short_range(end=24 * 10)
+    tank, fish = make_school(lf, count=2)
+    res = lf.bake.bake(bpy.context.scene)
+    assert not any("pressed against" in w for w in res.warnings)
+    blind = fish[1]  # a fish that cannot see the walls swims into them
+    lf.props.set_params(blind.lifefish.params,
+                        lf.bake.fish_params(blind).replace("senses", view_range=0.0))
+    res = lf.bake.bake(bpy.context.scene)
+    (w,) = [w for w in res.warnings if "pressed against" in w]
+    assert f"'{blind.name}'" in w and "View Range" in w
+    assert res.contained[res.fish.index(blind.name)] * (1 / 60) >= 0.25
