@@ -292,12 +292,6 @@ class Snapshot:
     channels: tuple = ()
     backup: object = None
 
-    def discard(self) -> None:
-        """Drop the backup copy (the write succeeded, or the snapshot was restored)."""
-        if self.backup is not None:
-            bpy.data.actions.remove(self.backup)
-            self.backup = None
-
 
 def _slot_fcurves(action, handle):
     """The F-curves of ``action`` for the slot with ``handle`` (any action on 4.2)."""
@@ -336,7 +330,7 @@ def remove_ids(ids) -> None:
 
 
 def discard_all(snaps) -> None:
-    """``Snapshot.discard`` for many snapshots at once (see ``remove_ids``)."""
+    """Drop the snapshots' backup copies (the write succeeded, or they were restored)."""
     remove_ids([s.backup for s in snaps])
     for s in snaps:
         s.backup = None
@@ -353,47 +347,41 @@ def restore_all(snaps) -> None:
         discard_all(snaps)
 
 
-def restore(snap: Snapshot, unused: list | None = None) -> None:
+def restore(snap: Snapshot, unused: list) -> None:
     """Put a snapshot back: old keys restored, curves/actions/slots made since removed.
 
-    With ``unused``, actions to delete and the backup are appended to it for one
-    ``remove_ids`` by the caller instead of being deleted here.
+    Actions the write created and no one uses are appended to ``unused``, for one
+    ``remove_ids`` by the caller (``restore_all``).
     """
     obj = snap.obj
     ad = obj.animation_data
-    try:
-        if ad is None:
-            return
-        action = ad.action
-        if action is not None and action != snap.action:
-            ad.action = None  # an action the write created
-            if action.users == 0:
-                if unused is None:
-                    bpy.data.actions.remove(action)
-                else:
-                    unused.append(action)
-            action = None
-        if action is not None:
-            curves = channelbag_fcurves(obj)
-            saved = _slot_fcurves(snap.backup, snap.slot_handle)
-            for path, index in snap.channels:
-                fc = None if curves is None else curves.find(path, index=index)
-                old = None if saved is None else saved.find(path, index=index)
-                if old is None:
-                    if fc is not None:
-                        curves.remove(fc)
-                    continue
-                if fc is None:
-                    fc = _new_fcurve(channelbag_fcurves(obj, create=True), path, index,
-                                     old.group.name if old.group else None)
-                write_keys(fc, read_keys(old), update=False)
-            if not LEGACY and snap.slot_handle is None and ad.action_slot is not None:
-                ad.action_slot = None
-            if not LEGACY:
-                for slot in [s for s in action.slots if s.handle not in snap.slot_handles]:
-                    action.slots.remove(slot)
-        if not snap.had_anim:
-            obj.animation_data_clear()
-    finally:
-        if unused is None:
-            snap.discard()
+    if ad is None:
+        return
+    action = ad.action
+    if action is not None and action != snap.action:
+        ad.action = None  # an action the write created
+        if action.users == 0:
+            unused.append(action)
+        action = None
+    if action is not None:
+        curves = channelbag_fcurves(obj)
+        saved = _slot_fcurves(snap.backup, snap.slot_handle)
+        for path, index in snap.channels:
+            fc = None if curves is None else curves.find(path, index=index)
+            old = None if saved is None else saved.find(path, index=index)
+            if old is None:
+                if fc is not None:
+                    curves.remove(fc)
+                continue
+            if fc is None:
+                fc = _new_fcurve(channelbag_fcurves(obj, create=True), path, index,
+                                 old.group.name if old.group else None)
+            write_keys(fc, read_keys(old), update=False)
+        if not LEGACY and snap.slot_handle is None and ad.action_slot is not None:
+            ad.action_slot = None
+        if not LEGACY:
+            for slot in [s for s in action.slots if s.handle not in snap.slot_handles]:
+                action.slots.remove(slot)
+    if not snap.had_anim:
+        obj.animation_data_clear()
+
