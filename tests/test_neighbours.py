@@ -70,14 +70,32 @@ def _school_params(n):
     return P, cos_half, P["fov"] >= 360
 
 
-def test_separate_on_a_grid_matches_all_pairs():
+def _dense_separate(pos, min_dist):
+    """The minimum-distance push written out with (n, n) arrays, as a reference."""
+    rel = pos[:, None, :] - pos[None, :, :]  # rel[i, j] = p_i - p_j
+    d = np.linalg.norm(rel, axis=2)
+    need = np.maximum(min_dist[:, None], min_dist[None, :])
+    np.fill_diagonal(d, np.inf)
+    deficit = np.where(d < need, need - d, 0.0)
+    dirs = np.where(d[:, :, None] > 1e-12, rel / np.maximum(d, 1e-12)[:, :, None],
+                    np.sign(np.arange(len(pos))[:, None] - np.arange(len(pos))[None, :]
+                            )[:, :, None] * np.array([0.0, 0.0, 1.0]))
+    k = np.maximum((deficit > 0).sum(axis=1), 1)[:, None]
+    push = np.einsum("ij,ijk->ik", deficit * 0.5, dirs) / np.sqrt(k)
+    return pos + push, deficit.any(axis=1)
+
+
+@pytest.mark.parametrize("grid", [True, False])
+def test_separate_matches_the_dense_reference(monkeypatch, grid):
     rng = np.random.default_rng(7)
-    n = behaviours.GRID_ABOVE + 100
+    n = behaviours.SEPARATE_GRID_ABOVE + 300
+    if not grid:  # every pair as a candidate instead of the grid's
+        monkeypatch.setattr(behaviours, "SEPARATE_GRID_ABOVE", 10 ** 9)
     pos = rng.uniform(0, 0.3, (n, 3))
     pos[1] = pos[0]  # coincident fish are pushed apart along a fixed axis
     md = rng.uniform(0.01, 0.02, n)
     moved, pushed = behaviours.separate(pos, md)
-    ref, ref_pushed = behaviours._separate_all_pairs(pos, md)
+    ref, ref_pushed = _dense_separate(pos, md)
     assert ref_pushed.sum() > 10 and pushed[0] and pushed[1]
     np.testing.assert_array_equal(pushed, ref_pushed)
     np.testing.assert_allclose(moved, ref, atol=1e-12)

@@ -12,12 +12,16 @@ import numpy as np
 
 from .neighbours import close_pairs
 
-GRID_ABOVE = 256  # schools larger than this find overlapping pairs on a grid
+# Above these school sizes close pairs come from a grid rather than from all pairs:
+# for the separation steering (inside the blocked neighbour sums) and for the hard
+# minimum distance (pairs only, no matrices). Measured crossovers on the bench machine.
+GRID_ABOVE = 256
+SEPARATE_GRID_ABOVE = 64
 
 
-def unit(v: np.ndarray) -> np.ndarray:
-    """Rows of v scaled to length 1 (zero rows stay zero)."""
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+def unit(v: np.ndarray, axis: int = -1) -> np.ndarray:
+    """Vectors along ``axis`` of v (rows by default) scaled to length 1 (zero stays zero)."""
+    n = np.linalg.norm(v, axis=axis, keepdims=True)
     return v / np.maximum(n, 1e-12)
 
 
@@ -94,9 +98,10 @@ def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndar
     Returns the new positions and, per fish, whether it was pushed.
     """
     n = len(pos)
-    if n <= GRID_ABOVE:
-        return _separate_all_pairs(pos, min_dist)
-    i, j = close_pairs(pos, float(min_dist.max()))
+    if n > SEPARATE_GRID_ABOVE:
+        i, j = close_pairs(pos, float(min_dist.max()))
+    else:
+        i, j = (a.ravel() for a in np.nonzero(~np.eye(n, dtype=bool)))
     rel = pos[i] - pos[j]  # p_i - p_j
     d = np.linalg.norm(rel, axis=1)
     need = np.maximum(min_dist[i], min_dist[j])
@@ -114,20 +119,3 @@ def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndar
                      for c in range(3)], axis=1) / np.sqrt(np.maximum(k, 1))[:, None]
     return pos + push, k > 0
 
-
-def _separate_all_pairs(pos: np.ndarray, min_dist: np.ndarray
-                        ) -> tuple[np.ndarray, np.ndarray]:
-    """``separate`` for a small school, as (n, n) arrays."""
-    rel = pos[:, None, :] - pos[None, :, :]  # rel[i, j] = p_i - p_j
-    d = np.linalg.norm(rel, axis=2)
-    need = np.maximum(min_dist[:, None], min_dist[None, :])
-    np.fill_diagonal(d, np.inf)
-    deficit = np.where(d < need, need - d, 0.0)
-    if not deficit.any():
-        return pos, np.zeros(len(pos), dtype=bool)
-    dirs = np.where(d[:, :, None] > 1e-12, rel / np.maximum(d, 1e-12)[:, :, None],
-                    np.sign(np.arange(len(pos))[:, None] - np.arange(len(pos))[None, :]
-                            )[:, :, None] * np.array([0.0, 0.0, 1.0]))
-    k = np.maximum((deficit > 0).sum(axis=1), 1)[:, None]
-    push = np.einsum("ij,ijk->ik", deficit * 0.5, dirs) / np.sqrt(k)
-    return pos + push, deficit.any(axis=1)
