@@ -219,7 +219,6 @@ _GRIDS: dict = {}  # obstacle grids of recent bakes, by the hash of what they we
 
 
 def _build_grid(meshes, tank, us: float, band: float):
-    from mathutils import Vector
     from mathutils.bvhtree import BVHTree
 
     from ..core import sdf

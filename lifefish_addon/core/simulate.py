@@ -300,11 +300,6 @@ def body_quaternion(yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray | float
     return np.stack(np.broadcast_arrays(w, x, y, z), axis=-1)
 
 
-def _unit_cols(v: np.ndarray) -> np.ndarray:
-    """Columns of a (3, n) array scaled to length 1 (zero columns stay zero)."""
-    return v / np.maximum(np.sqrt((v * v).sum(axis=0)), 1e-12)
-
-
 def _floats(value, shape: tuple, what: str) -> np.ndarray:
     """A finite float array of the given shape, or a ParamError naming ``what``."""
     try:
@@ -444,6 +439,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     gain_w = dt / inertia  # eqs. 9 and 11: turn-rate change per newton
     schooling = bool(np.any(P["separation"] + P["alignment"] + P["attraction"] > 0))
     min_sep = P["min_distance"] * P["body_length"] * (P["separation"] > 0)
+    separating = schooling and bool(np.any(min_sep > 0))
     startle_on = predator is not None and bool(np.any(P["distance"] > 0))
     goal_on = goal is not None and bool(np.any(P["weight"] > 0))
     obstacle_gap = P["clearance"] * P["body_length"]
@@ -506,7 +502,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     target_dir = wall_dir
     bias = None
     sgn, dist, facing, tmp3, tmp3b, ftb = (np.empty((3, n)) for _ in range(6))
-    seen, seen2, out3 = (np.empty((3, n), dtype=bool) for _ in range(3))
+    seen, ahead_ok, out3 = (np.empty((3, n), dtype=bool) for _ in range(3))
     any_wall, bt1 = np.empty(n, dtype=bool), np.empty(n, dtype=bool)
     t1, t2, ta = np.empty(n), np.empty(n), np.empty(n)
     h, d_fwd, d_left, d_up = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
@@ -531,7 +527,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     trig0, trig1 = trig
     dw0, dw1 = d_w
     err0, err1 = err
-    seen0, seen1, seen2_ = seen
+    seen0, seen1, seen2 = seen
     mul, add, sub = np.multiply, np.add, np.subtract
     vmax, vmin, copyto = np.maximum, np.minimum, np.copyto
     nonzero = np.count_nonzero  # a test for any True, five times cheaper than .any()
@@ -596,10 +592,10 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
             sub(half3, dist, out=dist)
             np.abs(ft, out=facing)
             np.less(dist, view3, out=seen)
-            np.greater(facing, fmin3, out=seen2)
-            seen &= seen2
+            np.greater(facing, fmin3, out=ahead_ok)
+            seen &= ahead_ok
             np.logical_or(seen0, seen1, out=any_wall)
-            any_wall |= seen2_
+            any_wall |= seen2
             if nonzero(any_wall):
                 # Steer along the wall (drop the outward part of forward) and push
                 # inward, harder the closer the wall.
@@ -663,7 +659,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
                     burst |= onset
                 fleeing = fear > 0.05
                 chasing = chasing & ~fleeing
-                flee = unit(away[rows, k]).T + (wall_until > t) * _unit_cols(wall_dir)
+                flee = unit(away[rows, k]).T + (wall_until > t) * unit(wall_dir, axis=0)
                 mode_b |= fleeing
                 target_dir = np.where(fleeing, flee, target_dir)
             if schooling or goal_on:  # free swimming drifts with the school and the goal
@@ -673,7 +669,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
                 if goal_on:
                     to_goal = goal.at(t)[0][:, None] - pos
                     far = np.sqrt((to_goal * to_goal).sum(axis=0)) > P["radius"]
-                    bias += (P["weight"] * far) * _unit_cols(to_goal)
+                    bias += (P["weight"] * far) * unit(to_goal, axis=0)
             X[_MODE] = mode_b
 
         # -- layer 3, stage 1: Markov selection on the decision interval ---------------
@@ -774,7 +770,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         moved_rows += rates
         # Hard constraints where the soft steering failed: no two fish interpenetrate,
         # no fish enters an obstacle or leaves the tank. Each use is counted.
-        if schooling and np.any(min_sep > 0):
+        if separating:
             moved, pushed = separate(pos.T, min_sep)
             pos[:] = moved.T
             separated += pushed
