@@ -292,14 +292,8 @@ def _duplicate(tmpl):
     return new
 
 
-class LIFEFISH_OT_preset_load(Operator):
-    """Load a preset's parameters into the active and the selected fish"""
-
-    bl_idname = "lifefish.preset_load"
-    bl_label = "Load Fish Preset"
-    bl_options = {"REGISTER", "UNDO"}
-
-    name: StringProperty(name="Preset", description="Preset name")
+class _NeedsFish:
+    """Available with an active object (the fish to load into or save from)."""
 
     @classmethod
     def poll(cls, context):
@@ -307,6 +301,16 @@ class LIFEFISH_OT_preset_load(Operator):
             cls.poll_message_set("Select a fish first")
             return False
         return True
+
+
+class LIFEFISH_OT_preset_load(_NeedsFish, Operator):
+    """Load a preset's parameters into the active and the selected fish"""
+
+    bl_idname = "lifefish.preset_load"
+    bl_label = "Load Fish Preset"
+    bl_options = {"REGISTER", "UNDO"}
+
+    name: StringProperty(name="Preset", description="Preset name")
 
     def execute(self, context):
         targets = _fish_targets(context)
@@ -326,7 +330,7 @@ class LIFEFISH_OT_preset_load(Operator):
         return {"FINISHED"}
 
 
-class LIFEFISH_OT_preset_add(Operator):
+class LIFEFISH_OT_preset_add(_NeedsFish, Operator):
     """Save the active fish's parameters as a user preset"""
 
     bl_idname = "lifefish.preset_add"
@@ -335,13 +339,6 @@ class LIFEFISH_OT_preset_add(Operator):
 
     name: StringProperty(name="Name", description="Name of the new preset",
                          default="My Fish")
-
-    @classmethod
-    def poll(cls, context):
-        if context.active_object is None:
-            cls.poll_message_set("Select a fish first")
-            return False
-        return True
 
     def invoke(self, context, event):
         return context.window_manager.invoke_props_dialog(self)
