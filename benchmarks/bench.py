@@ -32,6 +32,10 @@ SCHOOL_CASES = [(100, 60, 0.0), (1000, 10, 0.0), (1000, 10, 0.05), (5000, 2, 0.0
 BAKE_CASES = [(10, 60), (100, 10), (100, 60), (100, 300), (1000, 60), (5000, 10)]
 # Issue 11's reef target as a bake: 1000 schooling neon tetras x 60 s, every step sensed.
 BAKE_SCHOOL_CASES = [(1000, 60)]
+# Where the 100-fish x 60 s simulation's time goes: the Sapphire devil with the layers
+# beyond the paper switched off one after another (each row also has the ones above off).
+LAYER_CASE = (100, 60)
+LAYER_ROUNDS = 3
 FPS = 24
 
 
@@ -58,6 +62,44 @@ def case_sim(n: int, seconds: float, preset: str = "sapphire_devil",
             "time_s": el, "per_sim_second_s": el / seconds,
             "fish_steps_per_s": n * steps / el, "us_per_fish_step": el / (n * steps) * 1e6,
             "peak_mb": _peak_mb()}
+
+
+def _layer_variants():
+    """(label, parameters): the shipped Sapphire devil, then one layer off at a time."""
+    from lifefish_addon.core.params import load_preset
+
+    p = load_preset("sapphire_devil")
+    out = [("shipped (every layer on)", p)]
+    p = p.replace("collision", avoidance=0.0)
+    out.append(("body steering off (collision.avoidance 0)", p))
+    p = p.replace("collision", thickness=0.0)
+    out.append(("bodies off (collision.thickness 0)", p))
+    p = p.replace("habitat", wall_distance=0.0, wall_brake=0.0, depth_weight=0.0,
+                  bottom_affinity=0.0, cover_affinity=0.0)
+    out.append(("habitat off (every habitat weight 0)", p))
+    p = p.replace("actuator", ramp_time=0.0)
+    out.append(("ramps off (actuator.ramp_time 0): the paper's motion", p))
+    return out
+
+
+def case_layers(n: int, seconds: float) -> dict:
+    """CPU seconds of simulate() for each of ``_layer_variants``, the median of
+    LAYER_ROUNDS interleaved rounds (one process: the variants share its noise)."""
+    import numpy as np
+
+    from lifefish_addon.core.simulate import SimConfig, Tank, simulate
+
+    tank = Tank(np.eye(4), np.array([0.9, 0.45, 0.45]))
+    cfg = SimConfig(tank=tank, fps=FPS, n_frames=int(seconds * FPS) + 1)
+    variants = _layer_variants()
+    times: list[list[float]] = [[] for _ in variants]
+    for _ in range(LAYER_ROUNDS):
+        for k, (_, params) in enumerate(variants):
+            t0 = time.process_time()
+            simulate([params] * n, cfg)
+            times[k].append(time.process_time() - t0)
+    return {"case": "layers", "fish": n, "seconds": seconds,
+            "rows": [[label, float(np.median(t))] for (label, _), t in zip(variants, times)]}
 
 
 def _school(n: int, seconds: float, preset: str | None = None):
@@ -230,6 +272,13 @@ def markdown(rows: list[dict]) -> str:
                          f"{r['raw_foreach_set_s']:.2f} | {r['bake_over_raw']:.2f} | "
                          f"{r['beyond_raw']:.2f} | {ki} {r['peak_mb']:.0f} |")
     for r in rows:
+        if r.get("case") == "layers" and "error" not in r:
+            lines += ["", f"| simulation, {r['fish']} Sapphire devils x {r['seconds']:g} s, "
+                      "layers off one after another | CPU (s) | share of the shipped |",
+                      "|---|---:|---:|"]
+            top = r["rows"][0][1]
+            lines += [f"| {label} | {t:.2f} | {t / top:.0%} |" for label, t in r["rows"]]
+    for r in rows:
         if "error" in r:
             lines.append(f"\n{r['case']} failed: {r['error']}")
     return "\n".join(lines) + "\n"
@@ -250,6 +299,8 @@ def main() -> int:
             r = case_sim(n, secs)
         elif kind == "school":
             r = case_sim(n, secs, "neon_tetra", float(args.case[3]))
+        elif kind == "layers":
+            r = case_layers(n, secs)
         elif kind == "bake-school":
             r = case_bake(n, secs, False, "neon_tetra")
         else:
@@ -265,6 +316,9 @@ def main() -> int:
         print(json.dumps(rows[-1]), flush=True)
     for n, s, sense in [] if args.from_log else SCHOOL_CASES:
         rows.append(_run_case(["school", str(n), str(s), str(sense)]))
+        print(json.dumps(rows[-1]), flush=True)
+    if not args.from_log:
+        rows.append(_run_case(["layers", *map(str, LAYER_CASE)]))
         print(json.dumps(rows[-1]), flush=True)
     if not (args.sim_only or args.from_log):
         for kind, cases in (("bake", BAKE_CASES), ("bake-school", BAKE_SCHOOL_CASES)):
