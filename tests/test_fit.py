@@ -152,12 +152,12 @@ def test_fit_first_half_matches_second_half(halves, name):
 
 
 @pytest.mark.xfail(strict=True, reason="fit limit: with the thrust pulse the skewness "
-                   "is positive and the whole recording's is reached (fitted 1.61 against "
+                   "is positive and the whole recording's is reached (fitted 1.58 against "
                    "1.83; before the pulse -1.1 to -1.5, see "
                    "test_fit_improves_on_the_direct_estimate), but fitted on the first "
-                   "half the preset gives +1.33 against the second half's +1.96, 0.63 off "
-                   "(tolerance 0.6): the pulse is at its shortest, 0.05 s, and the coasts "
-                   "decelerate more gently than zebrafish do")
+                   "half (seed 0) the preset gives +1.34 against the second half's +1.96, "
+                   "0.62 off (tolerance 0.6); at seed 1 it is within (README: three seeds). "
+                   "The coasts decelerate more gently than zebrafish do")
 def test_fit_reaches_the_zebrafish_acceleration_skewness(halves):
     """Burst and coast: the fit turns the thrust pulse on (the recording's acceleration
     is positively skewed) and the second half's skewness (+1.96) is reached."""
@@ -176,12 +176,13 @@ def test_fit_reaches_the_zebrafish_turn_rate_off_the_walls(halves):
     assert sim["contained_share"] <= fit.CONTAINED_LIMIT
 
 
-@pytest.mark.xfail(strict=True, reason="fit limit: wall-following (habitat.wall_distance "
+@pytest.mark.xfail(strict=True, reason="data limit: wall-following (habitat.wall_distance "
                    "0.75 BL, weight at its top, 10, glass brake 0.8 s) reaches the whole "
-                   "recording's wall time (0.449 against 0.454, 0.003% of steps held), but "
-                   "fitted on the first 9 s (wall time about 0.52) the preset spends 0.62 near "
-                   "the wall against the second half's 0.39: the round arena is simulated "
-                   "as its bounding box and 9 s of 8 fish pin the weight loosely")
+                   "recording's wall time (0.442 against 0.454, no step held), but fitted "
+                   "on the first 9 s (wall time 0.52) the preset spends 0.62 near the wall "
+                   "against the second half's 0.39. The halves differ by 0.12 of the 0.15 "
+                   "allowed and one preset's simulated wall time varies by 0.04 between "
+                   "seeds: even an exact fit of the first half passes or fails by the seed")
 def test_fit_reaches_the_small_arena_wall_time_off_the_walls(halves):
     sim, ref, _ = halves[SMALL]
     assert fit.mismatch("wall_share", sim["wall_share"], ref["wall_share"]) <= 1.0

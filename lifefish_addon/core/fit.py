@@ -10,8 +10,10 @@ drag while gliding and braking, speed and turn-rate limits).
 Refinement simulates the preset in a tank of the arena's size and, each round, moves
 the one parameter (``CORRECTIONS``: one parameter per statistic) whose statistic is
 furthest from the recording by a damped secant step in log(parameter): estimation of a
-monotone relation, not a general optimiser. The round closest to the recording (fewest
-statistics outside ``TOLERANCES``, then the smallest mismatch) is kept.
+monotone relation, not a general optimiser. When the rounds wander off (``PATIENCE``
+rounds in a row ``LOST`` worse than the best) the next starts again from the best, with
+half steps. The round closest to the recording (fewest statistics outside
+``TOLERANCES``, then the smallest mismatch) is kept.
 """
 
 from __future__ import annotations
@@ -40,7 +42,10 @@ DAMPING = 0.8  # share of the secant step taken (the statistics are noisy)
 WALL_VIEW_BL = 2.0  # first view range, and "near the wall" for the target matrix
 WALL_FOLLOW_SHARE = 0.15  # wall time (within 1 BL) above which the fish follow the wall
 MIN_WALL_BL = 0.75  # closest preferred wall distance (the containment is at 0.5 BL)
-MIN_PULSE_S = 0.05  # shortest thrust pulse: about one tail beat of a burst (~20 Hz)
+MIN_PULSE_S = 1.0 / 30.0  # shortest thrust pulse: half a tail beat of a 15 Hz burst,
+# and two steps of the default 60 Hz simulation, so that the step resolves it
+PATIENCE = 3  # rounds at least LOST worse than the best before the fit goes back to it
+LOST = 2.0  # two more statistics out of tolerance than the best round
 WALL_BRAKE_S = 0.8  # glass brake of a wall-follower whose base preset has none
 
 # statistic -> (kind, tolerance): "rel" |s/r - 1|, "abs" |s - r|, "kurt" ratio of k + 3.
@@ -358,13 +363,14 @@ def simulated_stats(params: FishParams, rec: Recording, seed: int, n_fish: int |
 
 def score(sim: dict[str, float], target: dict[str, float]) -> float:
     """Statistics outside tolerance (hard containment above CONTAINED_LIMIT counts as
-    two: fish held against the wall are worse than any one statistic missed), plus the
-    mean squared mismatch (capped) below 1."""
+    two: fish held against the wall are worse than any one statistic missed), plus a
+    tenth of the mean squared mismatch (each capped at 10): at most 0.1, so it only
+    ranks rounds with as many statistics out."""
     m = [mismatch(k, sim[k], target[k]) for k in STATS]
     m = [min(x, 10.0) for x in m if math.isfinite(x)]
     walls = sim.get("contained_share", 0.0) > CONTAINED_LIMIT
     return float(sum(x > 1.0 for x in m) + 2 * walls
-                 + sum(x * x for x in m) / (100.0 * max(len(m), 1)))
+                 + sum(x * x for x in m) / (1000.0 * max(len(m), 1)))
 
 
 def _default_slope(stat: str) -> float:
@@ -373,9 +379,9 @@ def _default_slope(stat: str) -> float:
 
 
 def _step(p: float, stat: str, now: float, goal: float, slope: float | None,
-          sign: int) -> float:
+          sign: int, damping: float = DAMPING) -> float:
     """One damped secant step in log(p) toward ``goal``, at most a factor 2."""
-    gap = DAMPING * (_measure(stat, goal) - _measure(stat, now))
+    gap = damping * (_measure(stat, goal) - _measure(stat, now))
     s = slope if slope is not None and slope * sign > 0 else sign * _default_slope(stat)
     return p * math.exp(max(-math.log(2.0), min(math.log(2.0), gap / s)))
 
@@ -398,10 +404,11 @@ def _slope(history: list[tuple[FishParams, dict]], group: str, name: str,
 
 
 def correct(params: FishParams, history: list[tuple[FishParams, dict]],
-            target: dict[str, float]) -> FishParams:
-    """One CORRECTIONS parameter moved by a secant step on its own statistic: the one
-    whose statistic is furthest out, skipping parameters held at their range's end.
-    Returns ``params`` itself when nothing is left to correct."""
+            target: dict[str, float], damping: float = DAMPING) -> FishParams:
+    """One CORRECTIONS parameter moved by a secant step (a share ``damping`` of it) on
+    its own statistic: the one whose statistic is furthest out, skipping parameters
+    held at their range's end. ``history[-1]`` is the round of ``params``. Returns
+    ``params`` itself when nothing is left to correct."""
     now = history[-1][1]
     todo = [(mismatch(stat, now[stat], target[stat]), g, n, stat, sign)
             for g, n, stat, sign in CORRECTIONS]
@@ -416,7 +423,7 @@ def correct(params: FishParams, history: list[tuple[FishParams, dict]],
         x = max(_value(params, group, name), 1e-6)
         new = _bounded(params, group, name,
                        _clip(group, name, _step(x, stat, now[stat], target[stat], slope,
-                                                sign)))
+                                                sign, damping)))
         if abs(new - x) > 1e-3 * x:
             return _moved(params, group, name, new)
     return params
@@ -465,31 +472,43 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
         name: str = "Fitted", progress: Progress | None = None) -> FitResult:
     """Direct estimate, then up to ``rounds`` corrected simulations; the best is kept.
 
-    ``progress(fraction, text)`` is called after each simulation; returning False
-    stops early (the best preset so far is returned). Same seed, same preset.
+    Each round corrects the last one, which may be worse than the best: a step that
+    moves one statistic often moves another, which a later step restores. After
+    PATIENCE rounds in a row at least LOST worse than the best (the fit has wandered
+    off), it goes back to the best and takes half steps from there (``DAMPING``
+    halved each time). ``progress(fraction, text)`` is called after each simulation;
+    returning False stops early (the best preset so far is returned). Same seed, same
+    preset.
     """
     target = analysis.topview_metrics(rec.position, rec.fps, rec.arena)
     params = direct_estimate(rec, base, name, seed)
     history: list[tuple[FishParams, dict]] = []
     best: tuple[float, FishParams, dict] | None = None
+    lost, damping, measured = 0, DAMPING, []
     for i in range(rounds + 1):
         stats = simulated_stats(params, rec, seed)
         history.append((params, stats))
+        measured.append(stats)
         s = score(stats, target)
         if best is None or s < best[0]:
-            best = (s, params, stats)
+            best, lost = (s, params, stats), 0
+        elif s >= best[0] + LOST:
+            lost += 1
         done = all(not mismatch(k, stats[k], target[k]) > 0.5 for k in STATS)
         stop = progress is not None and progress((i + 1) / (rounds + 1),
                                                  f"round {i}: score {s:.2f}") is False
         if done or stop or i == rounds:
             break
-        nxt = correct(params, history, target)
+        if lost >= PATIENCE:  # back to the best; the next secant starts from it
+            params, lost, damping = best[1], 0, damping / 2.0
+            history.append((best[1], best[2]))
+        nxt = correct(params, history, target, damping)
         if nxt is params:
             break
         params = nxt
     assert best is not None
     _, params, after = best
-    return FitResult(params, target, history[0][1], after, [h[1] for h in history])
+    return FitResult(params, target, measured[0], after, measured)
 
 
 def table(result: FitResult) -> str:
