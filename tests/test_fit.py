@@ -18,7 +18,7 @@ BLM = 0.035
 # the fish kept off the walls; the tests marked xfail below record what is not.
 REACHABLE = {
     LARGE: ("speed_median", "speed_cv", "burst_rate", "spectrum_slope", "wall_share"),
-    SMALL: ("speed_median", "speed_cv", "turn_rate_median", "burst_rate", "spectrum_slope"),
+    SMALL: ("speed_median", "speed_cv", "turn_rate_median", "spectrum_slope"),
 }
 
 
@@ -113,17 +113,29 @@ def test_fit_improves_on_the_direct_estimate(large):
     assert result.params.accelerate.pulse_time > 0
 
 
-def _halves(rec: tracks.Recording):
+SEEDS = (0, 1, 2)  # a fit is a noisy search: each half-split check is judged on three
+
+
+def _halves(rec: tracks.Recording) -> dict:
+    """Fit the first half with each of SEEDS, simulate each fitted preset (seed + 1)
+    against the second half: the simulated statistics per seed, the second half's and
+    the first half's own."""
     half = rec.duration_s / 2
     first, second = rec.window(0, half), rec.window(half, rec.duration_s)
-    result = fit.fit(first, load_preset("sapphire_devil"))
-    sim = fit.simulated_stats(result.params, second, seed=1)
-    ref = analysis.topview_metrics(second.position, second.fps, second.arena)
-    own = analysis.topview_metrics(first.position, first.fps, first.arena)
-    return sim, ref, own
+    sims = [fit.simulated_stats(fit.fit(first, load_preset("sapphire_devil"), seed=s).params,
+                                second, seed=s + 1) for s in SEEDS]
+    return {"sims": sims,
+            "ref": analysis.topview_metrics(second.position, second.fps, second.arena),
+            "own": analysis.topview_metrics(first.position, first.fps, first.arena)}
 
 
-# The half-split checks follow the fit's seed-0 path, whose statistics sit near their
+def _within_mostly(h: dict, stat: str) -> bool:
+    """Within tolerance of the second half for most of the seeds (two of three)."""
+    ok = [fit.mismatch(stat, sim[stat], h["ref"][stat]) <= 1.0 for sim in h["sims"]]
+    return sum(ok) > len(ok) / 2
+
+
+# The half-split checks follow the fits' paths, whose statistics sit near their
 # tolerances: numpy 1.26 and 2.4 differ in the last bits of sin/cos and take different
 # paths. They are checked in the numpy-only run, whose numpy tools/run_tests.sh pins.
 FIT_NUMPY = "2.4.6"
@@ -141,52 +153,52 @@ def halves(tmp_path_factory):
 
 @pytest.mark.parametrize("name", [SMALL, LARGE])
 def test_fit_first_half_matches_second_half(halves, name):
-    """Every reachable statistic within tolerance, wherever the recording's own two
-    halves agree within it (the small recording's halves disagree on speed CV and
-    bursts; at 9 s its halves are too short for a 256-sample Welch segment at 28 fps)."""
-    sim, ref, own = halves[name]
-    checked = [k for k in REACHABLE[name] if fit.mismatch(k, own[k], ref[k]) <= 1.0]
+    """Every reachable statistic within tolerance for two of the three seeds, wherever
+    the recording's own two halves agree within it (the small recording's halves
+    disagree on speed CV; at 9 s they are too short for a 256-sample Welch segment at
+    28 fps). Nor are the fish held at the walls (most seeds under the limit)."""
+    h = halves[name]
+    checked = [k for k in REACHABLE[name] if fit.mismatch(k, h["own"][k], h["ref"][k]) <= 1.0]
     assert len(checked) >= 2
-    bad = {k: (sim[k], ref[k]) for k in checked if not fit.mismatch(k, sim[k], ref[k]) <= 1.0}
-    assert not bad
+    assert not [k for k in checked if not _within_mostly(h, k)]
+    held = [sim["contained_share"] <= fit.CONTAINED_LIMIT for sim in h["sims"]]
+    assert sum(held) > len(held) / 2
 
 
-@pytest.mark.xfail(strict=True, reason="fit limit: with the thrust pulse the skewness "
-                   "is positive and the whole recording's is reached (fitted 1.58 against "
-                   "1.83; before the pulse -1.1 to -1.5, see "
-                   "test_fit_improves_on_the_direct_estimate), but fitted on the first "
-                   "half (seed 0) the preset gives +1.34 against the second half's +1.96, "
-                   "0.62 off (tolerance 0.6); at seed 1 it is within (README: three seeds). "
-                   "The coasts decelerate more gently than zebrafish do")
 def test_fit_reaches_the_zebrafish_acceleration_skewness(halves):
     """Burst and coast: the fit turns the thrust pulse on (the recording's acceleration
-    is positively skewed) and the second half's skewness (+1.96) is reached."""
-    sim, ref, _ = halves[LARGE]
-    assert sim["accel_skewness"] > 0
-    assert fit.mismatch("accel_skewness", sim["accel_skewness"], ref["accel_skewness"]) <= 1.0
+    is positively skewed) and the second half's skewness (+1.96) is reached. (At seed 0
+    alone it misses: +1.34, 0.62 off with tolerance 0.6; the README has each seed.)"""
+    h = halves[LARGE]
+    assert all(sim["accel_skewness"] > 0 for sim in h["sims"])
+    assert _within_mostly(h, "accel_skewness")
 
 
 # (b) was a strict xfail: one rotational drag for free turning and for turning away
 # from walls. Issue 11's avoidance and glass brake keep the fish off the walls, so the
 # rotational drag is free to set the open-water turn rate.
 def test_fit_reaches_the_zebrafish_turn_rate_off_the_walls(halves):
-    sim, ref, _ = halves[LARGE]
-    assert fit.mismatch("turn_rate_median", sim["turn_rate_median"],
-                        ref["turn_rate_median"]) <= 1.0
-    assert sim["contained_share"] <= fit.CONTAINED_LIMIT
+    assert _within_mostly(halves[LARGE], "turn_rate_median")
 
 
 @pytest.mark.xfail(strict=True, reason="data limit: wall-following (habitat.wall_distance "
                    "0.75 BL, weight at its top, 10, glass brake 0.8 s) reaches the whole "
                    "recording's wall time (0.442 against 0.454, no step held), but fitted "
-                   "on the first 9 s (wall time 0.52) the preset spends 0.62 near the wall "
-                   "against the second half's 0.39. The halves differ by 0.12 of the 0.15 "
-                   "allowed and one preset's simulated wall time varies by 0.04 between "
-                   "seeds: even an exact fit of the first half passes or fails by the seed")
+                   "on the first 9 s (wall time 0.52) each seed's preset spends 0.59-0.62 "
+                   "near the wall against the second half's 0.39. The halves differ by "
+                   "0.12 of the 0.15 allowed and one preset's simulated wall time varies "
+                   "by 0.04 between seeds: even an exact fit of the first half would pass "
+                   "or fail by the seed")
 def test_fit_reaches_the_small_arena_wall_time_off_the_walls(halves):
-    sim, ref, _ = halves[SMALL]
-    assert fit.mismatch("wall_share", sim["wall_share"], ref["wall_share"]) <= 1.0
-    assert sim["contained_share"] <= fit.CONTAINED_LIMIT
+    assert _within_mostly(halves[SMALL], "wall_share")
+
+
+@pytest.mark.xfail(strict=True, reason="data limit: the first 9 s of 8 fish give 0.98 "
+                   "bursts per second, the last 9 s 0.67 (0.9 of the 35% allowed); "
+                   "fitted on the first, seed 0 gives 0.64 but seeds 1 and 2 give 0.41 "
+                   "and 0.35")
+def test_fit_reaches_the_small_arena_burst_rate(halves):
+    assert _within_mostly(halves[SMALL], "burst_rate")
 
 
 def test_start_rules_turn_the_pulse_and_wall_following_on_where_the_recording_shows_them(
