@@ -67,7 +67,21 @@ class _SceneOperator:
         return context.scene is not None
 
 
-class LIFEFISH_OT_bake(_SceneOperator, Operator):
+class _TimerModal:
+    """A modal run driven by a 0.1 s window timer, with its progress display."""
+
+    def _run_modal(self, context, title: str) -> set:
+        self._progress = _Progress(context, title)
+        self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def _finish(self, context) -> None:
+        context.window_manager.event_timer_remove(self._timer)
+        self._progress.end()
+
+
+class LIFEFISH_OT_bake(_SceneOperator, _TimerModal, Operator):
     """Simulate the school once and key every enabled fish on every frame (Esc cancels)"""
 
     bl_idname = "lifefish.bake"
@@ -122,10 +136,7 @@ class LIFEFISH_OT_bake(_SceneOperator, Operator):
             self._job.start(threaded=True)
         except Exception as e:
             return self._failed(e)
-        self._progress = _Progress(context, "Baking LifeFish")
-        self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
-        context.window_manager.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
+        return self._run_modal(context, "Baking LifeFish")
 
     def modal(self, context, event):
         job = self._job
@@ -145,10 +156,6 @@ class LIFEFISH_OT_bake(_SceneOperator, Operator):
             self.report({"WARNING"}, "Bake cancelled: nothing was changed")
             return {"CANCELLED"}
         return self._failed(job.error)
-
-    def _finish(self, context) -> None:
-        context.window_manager.event_timer_remove(self._timer)
-        self._progress.end()
 
     def cancel(self, context):
         """Blender tears the operator down (file closed, window gone): undo the bake."""
@@ -426,7 +433,7 @@ class FitJob:
         return self._thread is not None and self._thread.is_alive()
 
 
-class LIFEFISH_OT_fit_preset(_NeedsFish, Operator):
+class LIFEFISH_OT_fit_preset(_NeedsFish, _TimerModal, Operator):
     """Fit a preset to tracked fish (idtracker.ai .npy or track,frame,x,y CSV), save it as a
     user preset and load it into the selected fish (Esc cancels)"""
 
@@ -505,11 +512,9 @@ class LIFEFISH_OT_fit_preset(_NeedsFish, Operator):
         if bpy.app.background or context.window is None:
             job.start(threaded=False)
             return self._apply(context, job)
-        self._fit, self._progress = job, _Progress(context, "Fitting preset")
+        self._fit = job
         job.start(threaded=True)
-        self._timer = context.window_manager.event_timer_add(0.1, window=context.window)
-        context.window_manager.modal_handler_add(self)
-        return {"RUNNING_MODAL"}
+        return self._run_modal(context, "Fitting preset")
 
     def modal(self, context, event):
         job = self._fit
@@ -523,10 +528,6 @@ class LIFEFISH_OT_fit_preset(_NeedsFish, Operator):
             return {"RUNNING_MODAL"}
         self._finish(context)
         return self._apply(context, job)
-
-    def _finish(self, context) -> None:
-        context.window_manager.event_timer_remove(self._timer)
-        self._progress.end()
 
     def cancel(self, context):
         """Blender tears the operator down (file closed, window gone): stop, save nothing."""
