@@ -76,7 +76,7 @@ def _layer_variants():
     out.append(("bodies off (collision.thickness 0)", p))
     p = p.replace("habitat", wall_distance=0.0, wall_brake=0.0, depth_weight=0.0,
                   bottom_affinity=0.0, cover_affinity=0.0)
-    out.append(("habitat off (every habitat weight 0)", p))
+    out.append(("habitat off (each habitat behaviour switched off)", p))
     p = p.replace("actuator", ramp_time=0.0)
     out.append(("ramps off (actuator.ramp_time 0): the paper's motion", p))
     return out

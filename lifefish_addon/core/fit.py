@@ -11,8 +11,8 @@ Refinement simulates the preset in a tank of the arena's size and, each round, m
 the one parameter (``CORRECTIONS``: one parameter per statistic) whose statistic is
 furthest from the recording by a damped secant step in log(parameter): estimation of a
 monotone relation, not a general optimiser. When the rounds wander off (``PATIENCE``
-rounds in a row ``LOST`` worse than the best) the next starts again from the best, with
-half steps. The round closest to the recording (fewest statistics outside
+rounds since the best that are ``LOST`` worse than it) the next starts again from the
+best, with half steps. The round closest to the recording (fewest statistics outside
 ``TOLERANCES``, then the smallest mismatch) is kept.
 """
 
@@ -44,7 +44,7 @@ WALL_FOLLOW_SHARE = 0.15  # wall time (within 1 BL) above which the fish follow 
 MIN_WALL_BL = 0.75  # closest preferred wall distance (the containment is at 0.5 BL)
 MIN_PULSE_S = 1.0 / 30.0  # shortest thrust pulse: half a tail beat of a 15 Hz burst,
 # and two steps of the default 60 Hz simulation, so that the step resolves it
-PATIENCE = 3  # rounds at least LOST worse than the best before the fit goes back to it
+PATIENCE = 3  # rounds since the best, at least LOST worse than it, before going back
 LOST = 2.0  # two more statistics out of tolerance than the best round
 WALL_BRAKE_S = 0.8  # glass brake of a wall-follower whose base preset has none
 
@@ -474,8 +474,8 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
 
     Each round corrects the last one, which may be worse than the best: a step that
     moves one statistic often moves another, which a later step restores. After
-    PATIENCE rounds in a row at least LOST worse than the best (the fit has wandered
-    off), it goes back to the best and takes half steps from there (``DAMPING``
+    PATIENCE rounds since the best that are at least LOST worse than it (the fit has
+    wandered off), it goes back to the best and takes half steps from there (``DAMPING``
     halved each time). ``progress(fraction, text)`` is called after each simulation;
     returning False stops early (the best preset so far is returned). Same seed, same
     preset.
