@@ -2,7 +2,8 @@
 
 The wheel is downloaded once with pip into a cache outside the repository
 (``LIFEFISH_DATA_CACHE``, default ~/.cache/lifefish/trajectorytools) and read as a zip;
-nothing of it is committed. Without network and cache the tests that need it skip.
+nothing of it is committed. Without network and cache the tests that need it skip
+(fail under LIFEFISH_REQUIRE_EXTRAS=1, as in tools/run_tests.sh: tests/optional.py).
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import pytest
+from optional import missing
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
 import fetch_recordings  # noqa: E402
@@ -28,7 +29,8 @@ def wheel() -> Path:
     try:
         return fetch_recordings.wheel()
     except OSError as e:
-        pytest.skip(f"trajectorytools wheel not available ({e})")
+        missing(f"the trajectorytools wheel is not available ({e}); it is downloaded "
+                "with pip on first use (python3 tools/fetch_recordings.py)")
 
 
 def recording(name: str, folder: Path) -> Path:

@@ -8,6 +8,7 @@ import sys
 
 import numpy as np
 import pytest
+from optional import require
 
 from lifefish_addon.core import analysis
 
@@ -346,6 +347,7 @@ def test_summarize_without_optional_fields():
 
 
 def test_analyze_npz_writes_metrics_and_figures(tmp_path):
+    require("matplotlib", "matplotlib")
     from lifefish_addon import report
 
     path = tmp_path / "trace.npz"

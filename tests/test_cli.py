@@ -126,13 +126,18 @@ def test_readme_simulate_and_analyze_examples_run_as_written(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
 
+@pytest.mark.slow
 def test_readme_real_fish_examples_run_as_written(tmp_path):
     """The README's recording examples (fetch, analyze, simulate, compare, fit) in a fresh
     folder; run once, in the Python without bpy (the two fits take about a minute)."""
     if "bpy" in sys.modules or __import__("importlib").util.find_spec("bpy"):
         pytest.skip("run once, in the numpy-only Python")
-    sys.path.insert(0, str(ROOT / "tests"))
+    import judge
     import recordings
+    from judge import missed
+
+    from lifefish_addon.core import tracks
+    from lifefish_addon.core.params import load_preset
 
     recordings.wheel()  # skips without network and cache
     section = "Real fish: recordings, compare and fit"
@@ -149,10 +154,12 @@ def test_readme_real_fish_examples_run_as_written(tmp_path):
     assert (tmp_path / "out" / "zebrafish" / "metrics.json").is_file()
     assert (tmp_path / "out" / "compare" / "table.md").is_file()
     assert json.loads((tmp_path / "out" / "my_fish.json").read_text())["selection"]
-    made = json.loads((tmp_path / "out" / "zebrafish.json").read_text())
-    shipped = json.loads((ROOT / "presets" / "zebrafish.json").read_text())
-    made.pop("description"), shipped.pop("description")  # the shipped one says how, at length
-    assert made == shipped  # the shipped preset is what the README's command makes
+    # The fit's exact numbers follow the CPU (tests/judge.py): its preset is judged, as
+    # the shipped one is (test_fit.py), by the statistics it reaches on the recording.
+    rec = tracks.load_tracks(tmp_path / "out" / "recordings" / recordings.LARGE,
+                             body_length_m=0.035)
+    made = load_preset(tmp_path / "out" / "zebrafish.json")
+    assert missed(made, rec, judge.REACHED_BY_THE_FIT) == {}
 
 
 def test_launcher_without_its_venv_says_how_to_make_it(tmp_path):

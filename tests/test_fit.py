@@ -1,4 +1,8 @@
-"""Fitting presets to recordings (core/fit.py): stage-1 recovery, determinism, tolerances."""
+"""Fitting presets to recordings (core/fit.py): stage-1 recovery, determinism, tolerances.
+
+Fits are judged by what they reach (tests/judge.py), never by their parameters' values.
+The fits of whole recordings are validations, marked slow (the full tier runs them).
+"""
 
 from __future__ import annotations
 
@@ -6,6 +10,7 @@ import json
 
 import numpy as np
 import pytest
+from judge import SEEDS, missed, reached_by_most
 from recordings import LARGE, SMALL, recording
 
 from lifefish_addon import cli
@@ -53,6 +58,7 @@ def test_bouts_interval_and_counts_known_answer():
     assert m[0, 0] == pytest.approx(3.5 / 6.0, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_recovers_the_p4_transition_matrix():
     """P4 run in a tank too big for its walls to be seen; the modules it sampled at the
     output rate go through the fit's bout / interval / counting path. (The speed-trace
@@ -76,6 +82,7 @@ def large(tmp_path_factory):
     return path, tracks.load_tracks(path, body_length_m=BLM)
 
 
+@pytest.mark.slow
 def test_fit_command_is_deterministic_and_its_preset_loads(large, tmp_path, capsys):
     path, _ = large
     outs = []
@@ -101,6 +108,7 @@ def test_fit_command_is_deterministic_and_its_preset_loads(large, tmp_path, caps
     assert other.read_bytes() != outs[0]
 
 
+@pytest.mark.slow
 def test_fit_improves_on_the_direct_estimate(large):
     _, rec = large
     result = fit.fit(rec, load_preset("sapphire_devil"))
@@ -113,9 +121,6 @@ def test_fit_improves_on_the_direct_estimate(large):
     # is fitted to is reached (before it the fit stayed at -1.1 to -1.5), and the turn rate
     assert {"accel_skewness", "turn_rate_median"} <= set(within)
     assert result.params.accelerate.pulse_time > 0
-
-
-SEEDS = (0, 1, 2)  # a fit is a noisy search: each half-split check is judged on three
 
 
 def _halves(rec: tracks.Recording) -> dict:
@@ -133,8 +138,7 @@ def _halves(rec: tracks.Recording) -> dict:
 
 def _within_mostly(h: dict, stat: str) -> bool:
     """Within tolerance of the second half for most of the seeds (two of three)."""
-    ok = [fit.mismatch(stat, sim[stat], h["ref"][stat]) <= 1.0 for sim in h["sims"]]
-    return sum(ok) > len(ok) / 2
+    return reached_by_most(h["sims"], h["ref"], stat)
 
 
 # The half-split checks follow the fits' paths, whose statistics sit near their
@@ -153,6 +157,7 @@ def halves(tmp_path_factory):
             for name in (SMALL, LARGE)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", [SMALL, LARGE])
 def test_fit_first_half_matches_second_half(halves, name):
     """Every reachable statistic within tolerance for two of the three seeds, wherever
@@ -167,6 +172,7 @@ def test_fit_first_half_matches_second_half(halves, name):
     assert sum(held) > len(held) / 2
 
 
+@pytest.mark.slow
 def test_fit_reaches_the_zebrafish_acceleration_skewness(halves):
     """Burst and coast: the fit turns the thrust pulse on (the recording's acceleration
     is positively skewed) and the second half's skewness (+1.96) is reached. (At seed 0
@@ -176,13 +182,14 @@ def test_fit_reaches_the_zebrafish_acceleration_skewness(halves):
     assert _within_mostly(h, "accel_skewness")
 
 
-# (b) was a strict xfail: one rotational drag for free turning and for turning away
-# from walls. Issue 11's avoidance and glass brake keep the fish off the walls, so the
-# rotational drag is free to set the open-water turn rate.
+# Avoidance and the glass brake keep the fish off the walls, so the rotational drag is
+# free to set the open-water turn rate.
+@pytest.mark.slow
 def test_fit_reaches_the_zebrafish_turn_rate_off_the_walls(halves):
     assert _within_mostly(halves[LARGE], "turn_rate_median")
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="data limit: wall-following (habitat.wall_distance "
                    "0.75 BL, weight at its top, 10, glass brake 0.8 s) reaches the whole "
                    "recording's wall time (0.442 against 0.454, no step held), but fitted "
@@ -230,3 +237,12 @@ def test_pulse_correction_keeps_the_impulse_and_off_parameters_stay_off():
     w = fit.correct(p, [(p, walls)], target)
     assert w.habitat.wall_distance == 0.0 and w.habitat.wall_weight == p.habitat.wall_weight
     assert w.senses.view_range != p.senses.view_range
+
+
+@pytest.mark.slow
+def test_the_shipped_zebrafish_preset_moves_like_the_recording(large):
+    """presets/zebrafish.json, simulated in the recording's arena, reaches all eight
+    statistics of the recording, on most of three seeds (its parameters are data, so only
+    the simulation's last bits vary from CPU to CPU)."""
+    _, rec = large
+    assert missed(load_preset("zebrafish"), rec, fit.STATS) == {}

@@ -1,135 +1,114 @@
-"""Behaviour is unchanged: the same seed gives bit-identical arrays to the saved references.
+"""Behaviour is unchanged: the same seed gives the saved reference arrays, to a tolerance.
 
-The references (tests/data/reference, made by tools/make_reference.py) are keyed by numpy
-version, since numpy's transcendental functions may differ between versions.
+One reference set (tests/data/reference/<case>.npz, written by tests/reference_cases.py)
+serves every numpy version and CPU. Floats are compared to ``ATOL`` (1e-9 in metres,
+radians, seconds and their rates), modules, modes and event counts exactly, and the
+per-fish step counters to a stated slack; ``reference_cases.differences`` says why.
 """
 
-import hashlib
+from __future__ import annotations
+
 import json
+import os
+import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+import reference_cases as rc
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
-import make_reference  # noqa: E402
+CASES = list(rc.cases())
 
-CASES = list(make_reference.cases())
+
+def _reference(case: str) -> dict:
+    """The saved arrays of ``case``; a missing file fails the test that needs it."""
+    path = rc.reference_path(case)
+    if not path.exists():
+        pytest.fail(f"no reference {path.name}: run `python tests/reference_cases.py` at a "
+                    "commit whose behaviour is known good, and commit the file")
+    with np.load(path, allow_pickle=False) as ref:
+        return {k: ref[k] for k in ref.files}
 
 
 @pytest.mark.parametrize("case", CASES)
-def test_same_seed_gives_the_reference_bit_for_bit(case):
-    path = make_reference.reference_path(case)
-    if not path.exists():
-        pytest.fail(f"no reference for numpy {np.__version__} ({path.name}): run "
-                    "tools/make_reference.py with this numpy at a commit whose behaviour "
-                    "is known good, or pin numpy to a version in tests/data/reference")
-    with np.load(path, allow_pickle=False) as ref:
-        want = {k: ref[k] for k in ref.files}
-    got = make_reference.run_case(case)
-    assert sorted(got) == sorted(want), "the result's keys changed"
-    for key, w in want.items():
-        g = np.asarray(got[key])
-        assert g.dtype == w.dtype and g.shape == w.shape, key
-        assert g.tobytes() == w.tobytes(), f"{case}: {key} differs from the reference"
+def test_same_seed_gives_the_reference_to_the_tolerance(case):
+    assert rc.differences(rc.run_case(case), _reference(case)) == []
 
 
-def test_references_exist_for_each_case():
-    names = {p.name.split("-numpy")[0] for p in make_reference.OUT_DIR.glob("*.npz")}
-    assert set(CASES) <= names
+def test_every_reference_file_is_a_case():
+    """No stale generation of references is kept: every file is read by a test."""
+    names = {p.stem for p in rc.OUT_DIR.glob("*.npz")}
+    assert names == set(CASES)
+    assert not [p for p in rc.OUT_DIR.iterdir() if p.suffix != ".npz"]
 
 
-# --- every issue-11 switch off: today's motion -----------------------------------------
-
-OFF_DIR = make_reference.OUT_DIR / "off"
-# Sampled channels that issue 11 interpolates (speed, turn rates, fear) instead of holding,
-# and the pose channels made from them: on purpose, not part of the motion.
-RESAMPLED = {"speed", "angular_speed", "yaw_rate", "fear", "quaternion", "roll",
-             "spine_angle", "pectoral_angle"}
-NEW_KEYS = {"collided_count"}
+def test_the_paper_case_has_every_layer_beyond_the_paper_off():
+    fish, _ = rc.cases()["sapphire_devil_paper"]
+    assert all(f.collision.thickness == 0.0 and f.actuator.ramp_time == 0.0 for f in fish)
+    ref = _reference("sapphire_devil_paper")
+    assert not ref["collided_count"].any()
 
 
-def switched_off(fp):
-    """A preset with bodies, avoidance, ramps, habitat and the topological rule off."""
-    return (fp.replace("collision", thickness=0.0, avoidance=0.0)
-            .replace("actuator", ramp_time=0.0)
-            .replace("habitat", wall_distance=0.0, wall_brake=0.0, depth_width=0.0,
-                     bottom_affinity=0.0, cover_affinity=0.0)
-            .replace("schooling", topological_k=0))
+def _perturbed(ref: dict, key: str, by: float) -> dict:
+    out = dict(ref)
+    a = ref[key].copy()
+    a.flat[a.size // 2] += by
+    out[key] = a
+    return out
 
 
-@pytest.mark.parametrize("case", CASES)
-def test_every_switch_off_gives_the_motion_before_issue_11_bit_for_bit(case):
-    path = OFF_DIR / make_reference.reference_path(case).name
-    if not path.exists():
-        pytest.skip(f"no pre-issue-11 reference for numpy {np.__version__}")
-    fish, cfg = make_reference.cases()[case]
-    got = make_reference.simulate([switched_off(f) for f in fish], cfg).arrays()
-    with np.load(path, allow_pickle=False) as ref:
-        want = {k: ref[k] for k in ref.files}
-    assert set(got) == set(want) | NEW_KEYS
-    assert not got["collided_count"].any()
-    compared = set(want) - RESAMPLED - {"params"}
-    assert {"position", "yaw", "pitch", "fin_phase", "module", "mode"} <= compared
-    for key in sorted(compared):
-        g = np.asarray(got[key])
-        assert g.dtype == want[key].dtype and g.shape == want[key].shape, key
-        assert g.tobytes() == want[key].tobytes(), f"{case}: {key} differs"
-    for key in RESAMPLED & set(want):  # same shapes; values resampled
-        assert np.asarray(got[key]).shape == want[key].shape, key
+@pytest.mark.parametrize("key", ["position", "yaw", "fin_phase"])
+def test_the_tolerance_passes_last_bit_noise_and_catches_a_real_change(key):
+    ref = _reference("world")
+    assert rc.differences(_perturbed(ref, key, 1e-12), ref) == []
+    found = rc.differences(_perturbed(ref, key, 1e-6), ref)
+    assert len(found) == 1 and found[0].startswith(f"{key}: 1e-06 off")
 
 
-STEP_RATE = {"p4": 3, "world": 4, "neon_tetra": 1}  # cases and seconds, at 60 fps
+def test_exact_channels_and_counters_are_judged_as_stated():
+    ref = _reference("world")
+    moved = dict(ref, module=ref["module"].copy())
+    moved["module"][0, 0] = (moved["module"][0, 0] + 1) % 4
+    assert rc.differences(moved, ref) == ["module: 1 values differ (exact channel)"]
+    slack = int(np.ceil(rc.COUNTER_SLACK * rc._steps(ref)))
+    near = dict(ref, contained_count=ref["contained_count"] + slack)
+    assert rc.differences(near, ref) == []
+    far = dict(ref, contained_count=ref["contained_count"] + slack + 1)
+    assert rc.differences(far, ref) == [f"contained_count: {slack + 1} steps off (slack {slack})"]
+    nan = dict(ref, food_eaten_time=np.zeros_like(ref["food_eaten_time"]))
+    assert rc.differences(nan, ref) == ["food_eaten_time: NaN in other places"]
 
 
-@pytest.mark.parametrize("case", sorted(STEP_RATE))
-def test_every_switch_off_resamples_only_the_held_channels(case):
-    """At the step rate (60 fps) every output frame is a step's start, so the channels
-    that were held (the value at the step's end) and are now interpolated (the value at
-    its start) must be the same values one frame apart; pose and module bit for bit.
-    The files were made at a1d5bba (before issue 11 phase 2) with these cases at 60 fps.
-    """
-    path = OFF_DIR / f"{case}-60fps-numpy{np.__version__}.npz"
-    if not path.exists():
-        pytest.skip(f"no pre-issue-11 60 fps reference for numpy {np.__version__}")
-    fish, cfg = make_reference.cases()[case]
-    cfg60 = make_reference.SimConfig(
-        tank=cfg.tank, fps=60, n_frames=STEP_RATE[case] * 60 + 1, seed=cfg.seed,
-        sense_interval=cfg.sense_interval, food=cfg.food, obstacles=cfg.obstacles,
-        predator=cfg.predator, goal=cfg.goal)
-    got = make_reference.simulate([switched_off(f) for f in fish], cfg60).arrays()
-    with np.load(path, allow_pickle=False) as ref:
-        for key in ("position", "yaw", "pitch", "module"):
-            assert got[key].tobytes() == ref[key].tobytes(), key
-        for key in ("speed", "yaw_rate", "angular_speed", "fear"):
-            # The frame fractions are k/60 * 60 in floating point: zero, or a few ulps.
-            np.testing.assert_allclose(got[key][1:], ref[key][:-1], rtol=0, atol=1e-12,
-                                       err_msg=key)
+# numpy picks its SIMD kernels at run time; NPY_DISABLE_CPU_FEATURES switches the AVX-512
+# ones off, so an AVX-512 machine runs the kernels of an AVX2-only one (the bits differ:
+# world's fin_phase by 4e-14). On an AVX2-only machine the variable changes nothing.
+AVX512 = "AVX512F AVX512CD AVX512VL AVX512BW AVX512DQ AVX512_SKX AVX512_ICL AVX512_SPR X86_V4"
 
 
-# --- the thrust pulse off: the motion before it ------------------------------------------
+_AVX_RUN = """
+import json, numpy as np, reference_cases as rc
+from numpy._core._multiarray_umath import __cpu_features__ as cpu
+out = {"avx512": bool(cpu.get("AVX512F")), "bad": {}, "same_bits": True}
+for case in ("world", "neon_tetra"):
+    got, want = rc.run_case(case), dict(np.load(rc.reference_path(case)))
+    out["bad"][case] = rc.differences(got, want)
+    out["same_bits"] &= all(np.asarray(got[k]).tobytes() == want[k].tobytes() for k in want)
+print(json.dumps(out))
+"""
 
-BEFORE_PULSE = make_reference.OUT_DIR / "before_pulse_sha256.json"
 
-
-def array_digest(a: np.ndarray) -> str:
-    """sha256 (32 hex digits) of an array's dtype, shape and bytes."""
-    a = np.asarray(a)
-    return hashlib.sha256(f"{a.dtype.str}{a.shape}".encode() + a.tobytes()).hexdigest()[:32]
-
-
-@pytest.mark.parametrize("case", CASES)
-def test_pulse_off_gives_every_array_of_the_references_before_the_pulse(case):
-    """accelerate.pulse_time = 0 (every shipped preset): every array but ``params`` (which
-    lists the new field) is bit for bit that of the references made before the pulse
-    existed (at ae23ebd; digests in before_pulse_sha256.json, numpy 2.4.6 and 1.26.4)."""
-    before = json.loads(BEFORE_PULSE.read_text()).get(np.__version__)
-    if before is None:
-        pytest.skip(f"no pre-pulse digests for numpy {np.__version__}")
-    fish, cfg = make_reference.cases()[case]
-    assert all(f.accelerate.pulse_time == 0.0 for f in fish)
-    got = make_reference.simulate(fish, cfg).arrays()
-    assert set(got) - {"params"} == set(before[case])
-    for key, digest in before[case].items():
-        assert array_digest(got[key]) == digest, f"{case}: {key} differs from before the pulse"
+@pytest.mark.skipif(np.lib.NumpyVersion(np.__version__) < "2.0.0",
+                    reason="numpy 1 keeps its CPU feature table elsewhere; the core run "
+                    "(numpy 2) makes this check")
+def test_the_references_hold_with_the_avx512_kernels_off():
+    """The AVX2 kernels move the floats (on an AVX-512 machine the bits differ, so the
+    switch took effect) and every case still matches its reference to the tolerance."""
+    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=AVX512,
+               PYTHONPATH=os.pathsep.join([str(rc.ROOT / "tests"), str(rc.ROOT)]))
+    run = subprocess.run([sys.executable, "-c", _AVX_RUN], env=env, capture_output=True,
+                         text=True, timeout=600)
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    assert out["bad"] == {"world": [], "neon_tetra": []}
+    if out["avx512"]:
+        assert not out["same_bits"], "NPY_DISABLE_CPU_FEATURES changed no kernel"

@@ -8,6 +8,7 @@ import pickle
 
 import numpy as np
 import pytest
+from optional import require
 from recordings import LARGE, PLAIN, SMALL, recording
 
 from lifefish_addon import cli
@@ -189,7 +190,7 @@ def test_trajectorytools_recordings_are_read(tmp_path):
 
 
 def test_analyze_and_compare_recordings_and_simulations(tmp_path, capsys):
-    pytest.importorskip("matplotlib")
+    require("matplotlib", "matplotlib")
     rec = recording(LARGE, tmp_path)
     sim = tmp_path / "p4.npz"
     assert cli.main(["simulate", "--preset", "p4", "--fish", "3", "--seconds", "20",

@@ -1,18 +1,33 @@
 #!/usr/bin/env bash
-# Set up and run the whole test suite: ruff and the core without bpy, then the bpy suite
-# on 5.0.1, 4.5 LTS and 4.2 LTS, and a light check (install the built zip, open the
-# sample, bake, re-bake, clear) on every minor line the manifest claims, 4.2 to 5.0.
-# Usage: bash tools/run_tests.sh [pytest args]
+# Set up and run the test suite, in two tiers.
+#   bash tools/run_tests.sh            the full tier (what .ci/run runs): ruff; the core
+#                                      without bpy, slow validations included; the bpy suite
+#                                      on 5.0.1, 4.5 LTS and 4.2 LTS; a light check (install
+#                                      the built zip, open the sample, bake, re-bake, clear)
+#                                      on every minor line the manifest claims, 4.2 to 5.0
+#   bash tools/run_tests.sh --quick    for working in: ruff, the core and the bpy 5.0.1
+#                                      suite without the tests marked slow (-m "not slow")
+# Extra arguments go to pytest. Environment:
 #   LIFEFISH_BPY="5.0.1 4.5.17 4.2.23"  lines that run the whole bpy suite
 #   LIFEFISH_LIGHT="4.4.0 4.3.0"        lines that run the light check only (empty: none)
 #   LIFEFISH_VENVS=DIR                   where the .venv-* folders are (default: repo root)
 # Each venv is made on first use (.venv-core, .venv-bpyXYZ: about 1.1 GB and 2 minutes
-# per bpy line).
+# per bpy line). The optional extras (matplotlib, scikit-learn, the recordings) are
+# required here: a test that would skip without one fails (tests/optional.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
-BPY_VERSIONS=${LIFEFISH_BPY-"5.0.1 4.5.17 4.2.23"}
-LIGHT_VERSIONS=${LIFEFISH_LIGHT-"4.4.0 4.3.0"}
+QUICK=()
+if [ "${1-}" = "--quick" ]; then
+  shift
+  QUICK=(-m "not slow")
+  BPY_VERSIONS=${LIFEFISH_BPY-"5.0.1"}
+  LIGHT_VERSIONS=${LIFEFISH_LIGHT-""}
+else
+  BPY_VERSIONS=${LIFEFISH_BPY-"5.0.1 4.5.17 4.2.23"}
+  LIGHT_VERSIONS=${LIFEFISH_LIGHT-"4.4.0 4.3.0"}
+fi
+export LIFEFISH_REQUIRE_EXTRAS=1
 VENVS=${LIFEFISH_VENVS:-.}
 T0=$SECONDS
 
@@ -30,9 +45,8 @@ venv() {  # venv DIR "DIST-INFO-GLOBS" PIP-ARGS...
   has "$dir" $globs || "$dir/bin/python" -m pip install -q --disable-pip-version-check "$@"
 }
 
-# numpy is pinned: tests/test_reference.py holds bit-for-bit outputs per numpy version
-# (transcendental functions differ between releases). The core runs numpy 2, every bpy
-# line numpy 1 (4.2-4.4 are built against it though their wheels do not pin it).
+# The core runs numpy 2, every bpy line numpy 1 (4.2-4.4 are built against it though their
+# wheels do not pin it); both are pinned so a new numpy release cannot change a run.
 NUMPY_CORE=2.4.6
 NUMPY_BPY=1.26.4
 
@@ -40,15 +54,15 @@ echo "== core (numpy, no bpy)"
 venv "$VENVS/.venv-core" "numpy-$NUMPY_CORE pytest-* hypothesis-* matplotlib-* ruff-*" \
   "numpy==$NUMPY_CORE" pytest hypothesis matplotlib ruff
 "$VENVS/.venv-core/bin/ruff" check .
-"$VENVS/.venv-core/bin/python" -m pytest -q "$@"
+"$VENVS/.venv-core/bin/python" -m pytest -q --ignore=tests/blender "${QUICK[@]}" "$@"
 
 for v in $BPY_VERSIONS; do
   echo "== bpy $v: the suite and the light check ($((SECONDS - T0)) s so far)"
   d="$VENVS/.venv-bpy${v//./}"
   venv "$d" "bpy-$v numpy-$NUMPY_BPY pytest-* hypothesis-* matplotlib-*" "bpy==$v" \
     "numpy==$NUMPY_BPY" pytest hypothesis matplotlib
-  "$d/bin/python" -m pytest -q "$@"
-  "$d/bin/python" tools/light_check.py
+  "$d/bin/python" -m pytest -q "${QUICK[@]}" "$@"
+  [ ${#QUICK[@]} -gt 0 ] || "$d/bin/python" tools/light_check.py
 done
 
 for v in $LIGHT_VERSIONS; do

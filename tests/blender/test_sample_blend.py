@@ -11,7 +11,7 @@ import pytest
 bpy = pytest.importorskip("bpy", reason="needs the bpy module (Blender as a Python module)")
 Vector = pytest.importorskip("mathutils").Vector
 
-REPO_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+REPO_ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BUILDER = os.path.join(REPO_ROOT, "sample_blend", "build_aquarium.py")
 
 BONES = (
