@@ -1,7 +1,8 @@
 """Before/after: bench.py's simulation rows of two checkouts, interleaved in one run.
 
-    python benchmarks/compare.py /tmp/lifefish-base . --rounds 3 --markdown out.md
-    python benchmarks/compare.py /tmp/lifefish-base . --case sapphire_devil:100:60
+    git worktree add --detach out/base COMMIT      # the checkout to compare against
+    python benchmarks/compare.py out/base . --rounds 3 --markdown out/compare.md
+    python benchmarks/compare.py out/base . --case sapphire_devil:100:60
 
 Each case is bench.py's ``case_sim`` of that checkout in a fresh process, alternating which
 checkout goes first; the table gives each side's median wall time (bench.py's measure) and
@@ -84,6 +85,7 @@ def main() -> int:
     table = "\n".join(rows) + "\n" + note
     print(table)
     if a.markdown:
+        a.markdown.parent.mkdir(parents=True, exist_ok=True)
         a.markdown.write_text(table)
     return 0
 

@@ -9,7 +9,6 @@ from pathlib import Path
 
 PACKAGE = Path(__file__).resolve().parent.parent / "lifefish_addon"
 MAX_LINES = 80
-LONG_ALLOWED = {"analysis.py"}  # owned elsewhere; being split in its own branch
 
 
 def _modules() -> dict[str, Path]:
@@ -109,8 +108,6 @@ def test_function_level_and_type_checking_imports_count(tmp_path):
 def test_no_core_function_over_80_lines():
     long = []
     for path in sorted((PACKAGE / "core").glob("*.py")):
-        if path.name in LONG_ALLOWED:
-            continue
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 lines = node.end_lineno - node.lineno + 1
