@@ -3,7 +3,7 @@
     python benchmarks/bench.py                 # everything (bake cases need bpy)
     python benchmarks/bench.py --sim-only      # simulator only, no bpy needed
     python benchmarks/bench.py --markdown out/bench.md
-    python benchmarks/bench.py --readme        # refresh the README's table
+    python benchmarks/bench.py --docs          # refresh the table in docs/BENCHMARKS.md
 
 Peak memory is the case process's maximum resident set size.
 """
@@ -232,7 +232,7 @@ def _run_case(args: list[str]) -> dict:
 
 
 def markdown(rows: list[dict]) -> str:
-    """The README table."""
+    """The tables of docs/BENCHMARKS.md."""
     try:
         import bpy
         bpy_v = bpy.app.version_string
@@ -290,8 +290,8 @@ def main() -> int:
     ap.add_argument("--from-log", help="rebuild the table from a previous run's JSON lines")
     ap.add_argument("--sim-only", action="store_true", help="skip the bake cases")
     ap.add_argument("--markdown", help="also write the table to this file")
-    ap.add_argument("--readme", action="store_true",
-                    help="also put the table into README.md between the bench markers")
+    ap.add_argument("--docs", action="store_true",
+                    help="also put the table into docs/BENCHMARKS.md between the bench markers")
     args = ap.parse_args()
     if args.case:
         kind, n, secs = args.case[0], int(args.case[1]), float(args.case[2])
@@ -330,13 +330,13 @@ def main() -> int:
     if args.markdown:
         Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
         Path(args.markdown).write_text(table)
-    if args.readme:
-        readme = ROOT / "README.md"
-        text = readme.read_text(encoding="utf-8")
+    if args.docs:
+        page = ROOT / "docs" / "BENCHMARKS.md"
+        text = page.read_text(encoding="utf-8")
         head, rest = text.split("<!-- bench:begin -->", 1)
         tail = rest.split("<!-- bench:end -->", 1)[1]
-        readme.write_text(f"{head}<!-- bench:begin -->\n{table}<!-- bench:end -->{tail}",
-                          encoding="utf-8")
+        page.write_text(f"{head}<!-- bench:begin -->\n{table}<!-- bench:end -->{tail}",
+                        encoding="utf-8")
     return 0
 
 

@@ -1,6 +1,6 @@
-"""Regenerates the README's parameter table from the parameter tree (one source of truth).
+"""Regenerates the parameter reference from the parameter tree (one source of truth).
 
-    python tools/param_docs.py          # rewrite README.md between the markers
+    python tools/param_docs.py          # rewrite docs/PARAMETERS.md between the markers
 """
 
 import sys
@@ -12,6 +12,7 @@ sys.path.insert(0, str(ROOT))
 from lifefish_addon.core.params import GROUPS, param_table  # noqa: E402
 
 BEGIN, END = "<!-- params:begin -->", "<!-- params:end -->"
+PAGE = ROOT / "docs" / "PARAMETERS.md"
 
 
 def table() -> str:
@@ -35,11 +36,10 @@ def table() -> str:
 
 
 def main() -> int:
-    readme = ROOT / "README.md"
-    text = readme.read_text(encoding="utf-8")
+    text = PAGE.read_text(encoding="utf-8")
     head, rest = text.split(BEGIN, 1)
     _, tail = rest.split(END, 1)
-    readme.write_text(f"{head}{BEGIN}\n{table()}\n{END}{tail}", encoding="utf-8")
+    PAGE.write_text(f"{head}{BEGIN}\n{table()}\n{END}{tail}", encoding="utf-8")
     return 0
 
 
