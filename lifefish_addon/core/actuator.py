@@ -8,6 +8,8 @@ bias + R(a_theta) + aim, phi = 90 + R(a_phi) + aim, each within 90 +- 89 degrees
 Beyond the paper: the thrust and drag on the speed ramp between modules (``ramps.py``,
 R1-R2), a fish steers past the bodies ahead last (``collision.py``, C3-C5), and near the
 glass it swims toward it no faster than it can stop (``habitat.py``, H4).
+
+Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
 
 from __future__ import annotations

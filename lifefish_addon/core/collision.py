@@ -25,6 +25,8 @@ its square. The equations:
   interpolated between two steps); a fish in several overlaps
   moves by the sum, and the pass repeats until no body intersects another (at most
   ``iterations`` passes).
+
+Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
 
 from __future__ import annotations

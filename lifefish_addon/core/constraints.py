@@ -3,7 +3,10 @@ enters an obstacle or leaves the tank. Each use is counted per fish.
 
 Bodies (``collision.py``, C6) are resolved last, inside the tank's box (the clamp runs
 in every pass, so a push never leaves a fish outside it), on a Verlet pair list that
-is rebuilt only when some fish has moved half its skin since it was made."""
+is rebuilt only when some fish has moved half its skin since it was made.
+
+Equation codes (R, C, H): docs/MODEL.md#equation-codes.
+"""
 
 from __future__ import annotations
 

@@ -14,6 +14,8 @@ monotone relation, not a general optimiser. When the rounds wander off (``PATIEN
 rounds since the best that are ``LOST`` worse than it) the next starts again from the
 best, with half steps. The round closest to the recording (fewest statistics outside
 ``TOLERANCES``, then the smallest mismatch) is kept.
+
+Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
 
 from __future__ import annotations

@@ -17,6 +17,8 @@ world). The laws, with c in [-1, 1] how far the fish is from where it wants to b
 - H3, bottom affinity: the same with the height above the sand, d* = 1 BL.
 - H4, braking at the glass: the speed toward a pane is at most the gap left to the
   containment over a brake time (a speed limit, not a bias).
+
+Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
 
 from __future__ import annotations

@@ -37,6 +37,8 @@ as D0 t / tau and the half-speed time becomes t = sqrt(3 tau / D0) if that is wi
 the ramp, else t = 1.5 / D0 + tau / 2: tau = 0.1 s gives 0.14 s for P4 (0.15 s in
 60 Hz steps). A ramp keeps each module's impulse (the blend of a
 module held longer than tau is shifted by tau / 2, not shortened).
+
+Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
 
 from __future__ import annotations

@@ -4,6 +4,8 @@ school and a goal. The senses only look; the memory (``memory.py``) keeps what t
 Beyond the paper: the bodies ahead (``collision.py``, C3-C5) and the places a fish keeps
 to (``habitat.py``, H1-H3) are looked at anew every reaction time; the school is either
 every neighbour in range (metric rule) or the k nearest (topological rule).
+
+Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
 
 from __future__ import annotations
