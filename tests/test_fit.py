@@ -170,7 +170,7 @@ def test_fit_first_half_matches_second_half(halves, name):
 def test_fit_reaches_the_zebrafish_acceleration_skewness(halves):
     """Burst and coast: the fit turns the thrust pulse on (the recording's acceleration
     is positively skewed) and the second half's skewness (+1.96) is reached. (At seed 0
-    alone it misses: +1.34, 0.62 off with tolerance 0.6; the README has each seed.)"""
+    alone it misses: +1.34, 0.62 off with tolerance 0.6; docs/REAL_FISH.md has each seed.)"""
     h = halves[LARGE]
     assert all(sim["accel_skewness"] > 0 for sim in h["sims"])
     assert _within_mostly(h, "accel_skewness")

@@ -1,4 +1,4 @@
-"""Fetch the public zebrafish recordings the README's real-fish examples use.
+"""Fetch the public zebrafish recordings the real-fish examples of docs/REAL_FISH.md use.
 
 The idtracker.ai recordings of adult zebrafish ship inside the ``trajectorytools`` wheel
 on PyPI (GPL-3, not part of this repository). This downloads the wheel once with pip into

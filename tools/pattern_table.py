@@ -1,4 +1,4 @@
-"""Prints the README's table of measured statistics for the presets (10 fish, 60 s).
+"""Prints docs/MODEL.md's table of measured statistics for the presets (10 fish, 60 s).
 
     python tools/pattern_table.py
 """

@@ -4,7 +4,7 @@ Simulation ``.npz`` arrays (see ``summarize``): skewness of the acceleration
 distribution (eq. 1, Fig. 3), power spectra of the movement trace with fitted log-log
 slopes (Figs. 2 and 10), turn rates, speed statistics, module occupancy and
 transition-matrix estimates. Recordings and simulations alike (``topview_metrics``):
-the top-view metrics in body lengths that the README defines, one definition each.
+the top-view metrics in body lengths that docs/REAL_FISH.md defines, one definition each.
 
 Conventions: body frame forward +X, left +Y, up +Z; quaternions are (w, x, y, z) and
 rotate the body frame into the world; world Z is up.
@@ -530,7 +530,7 @@ def group_metrics(position: np.ndarray, velocity: np.ndarray) -> dict[str, float
 
 def topview_metrics(position: np.ndarray, fs: float,
                     arena: np.ndarray | None) -> dict[str, Any]:
-    """Every shared metric of one recording or simulation (see the README's definitions)."""
+    """Every shared metric of one recording or simulation (defined in docs/REAL_FISH.md)."""
     pos = np.asarray(position, dtype=float)
     kin = topview_kinematics(pos, fs)
     sp = kin["speed"][np.isfinite(kin["speed"])]
