@@ -71,7 +71,8 @@ def _anchors(page: Path) -> set[str]:
 def test_no_machine_paths_in_the_repository():
     """No file of the repository names a path of the machine it was made on."""
     bad = ("/wo" + "rk/", "/t" + "mp/")  # split, so that this file does not match itself
-    skip = {".git", "out", "dist", "build", "__pycache__", ".pytest_cache", ".ruff_cache"}
+    skip = {".git", "out", "dist", "build", "__pycache__", ".pytest_cache", ".ruff_cache",
+            ".hypothesis"}
     found = []
     for path in ROOT.rglob("*"):
         rel = path.relative_to(ROOT)
