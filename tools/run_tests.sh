@@ -21,9 +21,11 @@ QUICK=()
 if [ "${1-}" = "--quick" ]; then
   shift
   QUICK=(-m "not slow")
+  MARK_BPY="not slow"
   BPY_VERSIONS=${LIFEFISH_BPY-"5.0.1"}
   LIGHT_VERSIONS=${LIFEFISH_LIGHT-""}
 else
+  MARK_BPY="not slow or bpy"
   BPY_VERSIONS=${LIFEFISH_BPY-"5.0.1 4.5.17 4.2.23"}
   LIGHT_VERSIONS=${LIFEFISH_LIGHT-"4.4.0 4.3.0"}
 fi
@@ -61,7 +63,9 @@ for v in $BPY_VERSIONS; do
   d="$VENVS/.venv-bpy${v//./}"
   venv "$d" "bpy-$v numpy-$NUMPY_BPY pytest-* hypothesis-* matplotlib-*" "bpy==$v" \
     "numpy==$NUMPY_BPY" pytest hypothesis matplotlib
-  "$d/bin/python" -m pytest -q "${QUICK[@]}" "$@"
+  # The validations (slow) judge the numpy core: the core run makes them once. Each bpy
+  # line runs the Blender suite whole and the core's other tests on its numpy 1.
+  "$d/bin/python" -m pytest -q -m "${MARK_BPY}" "$@"
   [ ${#QUICK[@]} -gt 0 ] || "$d/bin/python" tools/light_check.py
 done
 

@@ -6,9 +6,19 @@ user profile (never a real one, see blender_env.py) and every test uses that cop
 
 import importlib
 import sys
+from pathlib import Path
 
 import pytest
 from blender_env import ADDON, ROOT, enable_addon
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test of this folder carries the ``bpy`` marker (so the full tier can run the
+    Blender suite whole on each line: ``-m "not slow or bpy"``)."""
+    here = Path(__file__).resolve().parent
+    for item in items:
+        if here in Path(str(item.path)).resolve().parents:
+            item.add_marker(pytest.mark.bpy)
 
 
 @pytest.fixture(scope="session")
