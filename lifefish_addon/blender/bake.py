@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core import mapping
+from ..core import mapping, rig
 from ..core.params import ParamError
 from .errors import BakeError
 from .fish import (
@@ -38,10 +38,14 @@ from .fish import (
     bone_side,
     collect,
     fin_data_path,
+    fin_problem,
     find_fin_bone,
     fish_params,
+    grouped,
     kind,
     looks_like_fin,
+    read_models,
+    resolve_axes,
 )
 from .world import (
     MAX_SDF_CELLS,
@@ -106,17 +110,22 @@ def plan(scene, objects) -> Plan:
     frames = np.arange(start, end + 1, dtype=np.float64)
     jobs: list[FishJob] = []
     warnings: list[str] = []
-    for obj in objects:
-        lf = obj.lifefish
-        if lf.forward_axis[-1] == lf.up_axis[-1]:
-            raise BakeError(f"Fish '{obj.name}': forward ({lf.forward_axis}) and up "
-                            f"({lf.up_axis}) must be different axes: fix them in "
-                            "LifeFish > Fish")
-        job = FishJob(obj, fish_params(obj), int(lf.seed), lf.forward_axis, lf.up_axis)
+    problems: dict[str, list[str]] = {}  # clause -> the fish it concerns
+    for obj, model in zip(objects, read_models(objects, _view_layer(scene), rest_matrix,
+                                               us)):
+        forward, up, clauses = resolve_axes(obj, model)
+        job = FishJob(obj, fish_params(obj), int(obj.lifefish.seed), forward, up,
+                      model=model)
+        if model is not None:
+            clauses.append(rig.length_problem(job.params.fin.body_length, model.length))
         if obj.type == "ARMATURE":
             _fin_for(obj, job)
             job.bones = body_bones(obj, job)
-        else:
+            clauses.append(fin_problem(obj, job))
+        for c in clauses:
+            if c is not None:
+                problems.setdefault(c, []).append(obj.name)
+        if obj.type != "ARMATURE":
             mod = next((m for m in getattr(obj, "modifiers", ())
                         if m.type == "ARMATURE" and m.object is not None), None)
             hint = (f" it is deformed by armature '{mod.object.name}': make that the fish "
@@ -133,6 +142,7 @@ def plan(scene, objects) -> Plan:
         job.delta_location = np.array(obj.delta_location)
         job.delta_quaternion = np.array(obj.delta_rotation_quaternion)
         jobs.append(job)
+    warnings[:0] = grouped(problems)
 
     # One frame sweep for whatever moves on its own: animated parents, food, predator
     # and goal. Nothing moves: no sweep at all (the plan is then O(fish), not O(frames)).
@@ -204,6 +214,19 @@ def plan(scene, objects) -> Plan:
                 predator=pred, goal=goal_pts, sdf_spacing=spacing, seed=int(st.seed),
                 dt=1.0 / st.sim_rate, sense_interval=st.sense_interval / 1000.0,
                 interpolation=st.key_interpolation)
+
+
+def rest_matrix(obj) -> np.ndarray:
+    """The fish's world matrix before any bake (its parent's current space)."""
+    p = parent_space(obj)
+    return (np.eye(4) if p is None else p) @ rest_basis(obj)
+
+
+def _view_layer(scene):
+    import bpy
+
+    ctx = bpy.context
+    return ctx.view_layer if ctx.scene == scene and ctx.view_layer else scene.view_layers[0]
 
 
 # --- simulating and mapping ----------------------------------------------------------

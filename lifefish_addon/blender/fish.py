@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import re
@@ -11,7 +12,7 @@ from functools import lru_cache
 import bpy
 import numpy as np
 
-from ..core import mapping
+from ..core import mapping, rig
 from ..core.params import FishParams, ParamError
 from .errors import BakeError
 from .props import params_to_dict
@@ -41,6 +42,8 @@ class FishJob:
     bones: list = field(default_factory=list)  # BoneChannel: spine, head, pectoral
     delta_location: np.ndarray = field(default_factory=lambda: np.zeros(3))
     delta_quaternion: np.ndarray = field(default_factory=lambda: np.array([1.0, 0, 0, 0]))
+    model: Model | None = None  # what its mesh says (None: nothing to read)
+    fin_tilt: float = 0.0  # degrees between the fin's swing axis and the model's up
 
     @property
     def fin_path(self) -> str | None:
@@ -64,6 +67,23 @@ class BoneChannel:
     @property
     def path(self) -> str:
         return fin_data_path(self.bone)
+
+
+@dataclass(frozen=True)
+class Model:
+    """What a fish's mesh says about it: the reading in its own space, and the read
+    length, width and height in metres (world scale and unit scale applied)."""
+
+    reading: rig.RigReading
+    length: float
+    width: float
+    height: float
+
+    def summary(self) -> str:
+        r = self.reading
+        return (f"Forward {rig.label(r.forward)}, Up {rig.label(r.up)}, "
+                f"{1000 * self.length:.1f} x {1000 * self.width:.1f} x "
+                f"{1000 * self.height:.1f} mm")
 
 
 def fin_data_path(bone: str) -> str:
@@ -178,20 +198,49 @@ def _validated(text: str) -> FishParams:
 def _fin_for(obj, job: FishJob) -> None:
     name = find_fin_bone(obj)
     axis = obj.lifefish.fin_axis
+    matrix = tuple(map(tuple, obj.data.bones[name].matrix_local))
     if axis == "AUTO":
-        bone = obj.data.bones[name]
-        job.fin_index, job.fin_sign = _fin_axis(tuple(map(tuple, bone.matrix_local)),
-                                                job.forward, job.up)
+        job.fin_index, job.fin_sign, job.fin_tilt = _fin_axis(matrix, job.forward, job.up)
     else:
         job.fin_index = "XYZ".index(axis[-1])
         job.fin_sign = -1.0 if axis.startswith("NEG") else 1.0
+        job.fin_tilt = rig.tilt(np.array(matrix), job.fin_index, job.forward, job.up)
     job.fin_bone = name
 
 
 @lru_cache(maxsize=256)
-def _fin_axis(matrix: tuple, forward: str, up: str) -> tuple[int, float]:
-    """``mapping.fin_axis`` once per rig (a school shares its armature)."""
-    return mapping.fin_axis(np.array(matrix), forward, up)
+def _fin_axis(matrix: tuple, forward: str, up: str) -> tuple[int, float, float]:
+    """``rig.swing`` once per rig (a school shares its armature)."""
+    return rig.swing(np.array(matrix), forward, up)
+
+
+def fin_problem(obj, job: FishJob) -> str | None:
+    """The clause of a fin that swings in a tilted plane (``rig.tilt_problem``)."""
+    if job.fin_bone is None:
+        return None
+    auto_fixes = obj.lifefish.fin_axis != "AUTO" and _fin_axis(
+        tuple(map(tuple, obj.data.bones[job.fin_bone].matrix_local)), job.forward,
+        job.up)[2] <= rig.TILT_TOLERANCE
+    return rig.tilt_problem(job.fin_bone, job.fin_tilt, auto_fixes)
+
+
+def resolve_axes(obj, model: Model | None) -> tuple[str, str, list[str]]:
+    """Forward and up for the bake (Auto: the model's, else +X and +Z) and the clauses
+    of explicit settings the model disagrees with (``rig.problems``)."""
+    lf = obj.lifefish
+    fwd = None if lf.forward_axis == "AUTO" else lf.forward_axis
+    up = None if lf.up_axis == "AUTO" else lf.up_axis
+    r = None if model is None else model.reading
+    clauses = [] if r is None else rig.problems(r, fwd, up)
+    forward = fwd or (r.forward if r else "POS_X")
+    if up is None:
+        up = next(a for a in ((r.up,) if r else ()) + ("POS_Z", "POS_Y")
+                  if a[-1] != forward[-1])
+    if forward[-1] == up[-1]:
+        how = "" if fwd else f" (Forward Auto reads {rig.label(forward)} from the mesh)"
+        raise BakeError(f"Fish '{obj.name}': forward ({forward}) and up ({up}) must be "
+                        f"different axes{how}: fix them in LifeFish > Fish")
+    return forward, up, clauses
 
 
 def bone_side(name: str) -> int:
@@ -247,4 +296,135 @@ def body_bones(obj, job: FishJob) -> list[BoneChannel]:
                                                     job.up, side)
                 out.append(BoneChannel(b.name, "pectoral_angle", index, sign))
                 taken.add(b.name)
+    return out
+
+
+# --- reading the model ---------------------------------------------------------------
+
+def _meshes(obj) -> list:
+    """The meshes that draw a fish: itself when a mesh, else its mesh children."""
+    if obj.type == "MESH":
+        return [obj]
+    return [c for c in obj.children_recursive if c.type == "MESH"]
+
+
+def _posed(obj) -> bool:
+    if obj.type != "ARMATURE" or obj.pose is None:
+        return False
+    eye = np.eye(4)
+    return any(not np.allclose(np.array(pb.matrix_basis), eye, atol=1e-9)
+               for pb in obj.pose.bones)
+
+
+@contextlib.contextmanager
+def rest_pose(objects, view_layer):
+    """Every posed armature fish of ``objects`` in its rest position for a while (its
+    meshes read undeformed), then as it was."""
+    arms = {o.data.name: o.data for o in objects if _posed(o)
+            and o.data.pose_position == "POSE"}
+    if not arms:
+        yield
+        return
+    try:
+        for a in arms.values():
+            a.pose_position = "REST"
+        view_layer.update()
+        yield
+    finally:
+        for a in arms.values():
+            a.pose_position = "POSE"
+        view_layer.update()
+
+
+def _mesh_points(ev, exact: bool) -> np.ndarray:
+    if not exact:
+        return np.array([tuple(c) for c in ev.bound_box], float)
+    me = ev.to_mesh()
+    try:
+        co = np.empty(3 * len(me.vertices), np.float32)
+        me.vertices.foreach_get("co", co)
+    finally:
+        ev.to_mesh_clear()
+    return co.reshape(-1, 3).astype(np.float64)
+
+
+def model_points(obj, depsgraph, exact: bool = True, cache: dict | None = None):
+    """The fish's evaluated mesh vertices in its own space (``exact=False``: bound box
+    corners); an armature without meshes: its bones' ends; None when nothing to read.
+
+    ``cache`` shares the points between fish drawn by the same data (linked copies).
+    """
+    meshes = _meshes(obj)
+    try:
+        inv = np.linalg.inv(np.array(obj.matrix_world))
+    except np.linalg.LinAlgError:
+        return None
+    rels = [inv @ np.array(m.matrix_world) for m in meshes]
+    key = (getattr(obj.data, "name", ""), exact, tuple(
+        (m.data.name, tuple(np.round(r, 9).ravel()), tuple(x.name for x in m.modifiers))
+        for m, r in zip(meshes, rels)))
+    if cache is not None and key in cache:
+        return cache[key]
+    pts = []
+    for m, rel in zip(meshes, rels):
+        p = _mesh_points(m.evaluated_get(depsgraph), exact)
+        if len(p):
+            pts.append(p @ rel[:3, :3].T + rel[:3, 3])
+    if not pts and obj.type == "ARMATURE" and len(obj.data.bones):
+        pts = [np.array([tuple(v) for b in obj.data.bones for v in (b.head_local,
+                                                                    b.tail_local)])]
+    out = np.concatenate(pts) if pts else None
+    if out is not None and len(out) < 2:
+        out = None
+    if cache is not None:
+        cache[key] = out
+    return out
+
+
+def fin_tip(obj) -> np.ndarray | None:
+    """The caudal fin bone's tail end in armature space (None: no armature or fin)."""
+    if obj.type != "ARMATURE":
+        return None
+    try:
+        return np.array(obj.data.bones[find_fin_bone(obj)].tail_local)
+    except BakeError:
+        return None
+
+
+def read_model(obj, points, matrix: np.ndarray, unit: float) -> Model | None:
+    """What the fish's ``points`` say, placed by its rest world ``matrix`` (4x4, Blender
+    units) with ``unit`` metres per Blender unit; None without points."""
+    if points is None:
+        return None
+    m = np.asarray(matrix, float)[:3, :3]
+    try:
+        world_up = np.linalg.solve(m, [0.0, 0.0, 1.0])
+    except np.linalg.LinAlgError:
+        return None
+    r = rig.read(points, fin_tip(obj), world_up)
+    scale = np.linalg.norm(m, axis=0) * unit
+    along = {a: scale["XYZ".index(a[-1])] for a in (r.forward, r.up)}
+    side = scale[3 - "XYZ".index(r.forward[-1]) - "XYZ".index(r.up[-1])]
+    return Model(r, r.length * along[r.forward], r.width * side, r.height * along[r.up])
+
+
+def read_models(objects, view_layer, matrix_of, unit: float) -> list:
+    """What each fish's meshes say (``Model`` or None), read in the rest position.
+
+    ``matrix_of(obj)`` is the fish's rest world matrix; linked copies are read once.
+    """
+    cache: dict = {}
+    with rest_pose(objects, view_layer):
+        dg = view_layer.depsgraph
+        points = [model_points(o, dg, cache=cache) for o in objects]
+    return [read_model(o, p, matrix_of(o), unit) for o, p in zip(objects, points)]
+
+
+def grouped(problems: dict) -> list[str]:
+    """One line per clause: 'Fish 'A', 'B' and 3 more: clause'."""
+    out = []
+    for clause, names in problems.items():
+        who = ", ".join(f"'{n}'" for n in names[:3])
+        more = f" and {len(names) - 3} more" if len(names) > 3 else ""
+        out.append(f"Fish {who}{more}: {clause}")
     return out

@@ -29,8 +29,14 @@ AXIS_ITEMS = [
     ("POS_Y", "+Y", "The model's +Y axis"), ("NEG_Y", "-Y", "The model's -Y axis"),
     ("POS_Z", "+Z", "The model's +Z axis"), ("NEG_Z", "-Z", "The model's -Z axis"),
 ]
-FIN_AXIS_ITEMS = [("AUTO", "Auto", "The bone axis best aligned with the model's up axis, "
-                   "signed so that a positive fin angle swings the fin to the fish's left")]
+# Explicit numbers: files saved before Auto existed keep their axis.
+MODEL_AXIS_ITEMS = [("AUTO", "Auto", "Read from the model: forward along its longest axis, "
+                     "the head at the end away from the caudal fin bone's tip; up the axis "
+                     "held vertical at rest, else the taller side", "", 6)]
+MODEL_AXIS_ITEMS += [(k, n, d, "", i) for i, (k, n, d) in enumerate(AXIS_ITEMS)]
+FIN_AXIS_ITEMS = [("AUTO", "Auto", "The bone axis best aligned with the model's up axis "
+                   "(the bone's roll read from its rest pose), signed so that a positive "
+                   "fin angle swings the fin to the fish's left")]
 FIN_AXIS_ITEMS += [(k, n, f"Rotate about the bone's {n} axis (a positive fin angle is a "
                     "positive rotation about it)") for k, n, _ in AXIS_ITEMS]
 ROTATION_MODES = ("QUATERNION", "XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX", "AXIS_ANGLE")
@@ -167,10 +173,12 @@ class LIFEFISH_PG_fish(PropertyGroup):
         name="Fin Bone", default="", search=fin_bone_search,
         description="The caudal-fin pose bone to swing; empty: found by name "
                     "(caudal, tail, fin)")
-    forward_axis: EnumProperty(name="Forward", items=AXIS_ITEMS, default="POS_X",
-                               description="The model's local axis that points forward")
-    up_axis: EnumProperty(name="Up", items=AXIS_ITEMS, default="POS_Z",
-                          description="The model's local axis that points up (dorsal)")
+    forward_axis: EnumProperty(name="Forward", items=MODEL_AXIS_ITEMS, default="AUTO",
+                               description="The model's local axis that points forward "
+                                           "(Auto: read from its mesh)")
+    up_axis: EnumProperty(name="Up", items=MODEL_AXIS_ITEMS, default="AUTO",
+                          description="The model's local axis that points up (dorsal; "
+                                      "Auto: read from its mesh and rest pose)")
     fin_axis: EnumProperty(name="Fin Axis", items=FIN_AXIS_ITEMS, default="AUTO",
                            description="The fin bone's rotation axis for the side-to-side "
                                        "swing")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import bpy
+import numpy as np
 from bpy.types import Menu, Panel
 
 from ..core.params import GROUPS, MODULES, param_table
@@ -122,14 +123,48 @@ class LIFEFISH_PT_fish(_Sidebar, Panel):
         col.prop(lf, "seed")
         col.prop(lf, "forward_axis")
         col.prop(lf, "up_axis")
+        read = _model_lines(obj, context)
+        for line in read[:1]:
+            col.label(text=line, icon="MESH_DATA")
         if obj.type == "ARMATURE":
             col.prop(lf, "fin_bone", icon="BONE_DATA")
             col.prop(lf, "fin_axis")
+            for line in read[1:]:
+                col.label(text=line, icon="BONE_DATA")
         else:
             col.label(text="Not an armature: location and rotation only", icon="INFO")
         if lf.baked:
             col.label(text=f"Baked frames {lf.baked_range[0]}-{lf.baked_range[1]}",
                       icon="KEYINGSET")
+
+
+def _model_lines(obj, context) -> list[str]:
+    """What the fish's mesh says (read at the current pose), for the Fish panel:
+    'Mesh: Forward +Y, Up +Z, 80.0 x 8.0 x 17.6 mm' (length, width, height) and, for a rig, the fin's swing
+    axis and tilt. Empty when there is nothing to read."""
+    from ..core import rig
+    from . import bake, fish
+
+    lines: list[str] = []
+    try:
+        points = fish.model_points(obj, context.view_layer.depsgraph)
+        model = fish.read_model(obj, points, bake.rest_matrix(obj),
+                                bake.unit_scale(context.scene))
+        if model is None:
+            return []
+        lines.append(f"Mesh: {model.summary()}")
+        forward, up, _ = fish.resolve_axes(obj, model)
+        if obj.type != "ARMATURE":
+            return lines
+        name = fish.find_fin_bone(obj)
+    except bake.BakeError as e:
+        return lines + [str(e)[:90]]
+    m = np.array(obj.data.bones[name].matrix_local)
+    index, _sign, tilt = rig.swing(m, forward, up)
+    if obj.lifefish.fin_axis != "AUTO":
+        index = "XYZ".index(obj.lifefish.fin_axis[-1])
+        tilt = rig.tilt(m, index, forward, up)
+    return lines + [f"Fin '{name}' swings about its {'XYZ'[index]}, tilted {tilt:.0f} deg"]
 
 
 def _draw_matrix(layout, pg, name: str, label: str) -> None:
