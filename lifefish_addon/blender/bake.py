@@ -116,7 +116,7 @@ def plan(scene, objects) -> Plan:
         forward, up, clauses = resolve_axes(obj, model)
         job = FishJob(obj, fish_params(obj), int(obj.lifefish.seed), forward, up,
                       model=model)
-        if model is not None:
+        if model is not None and not obj.lifefish.size_from_mesh:
             clauses.append(rig.length_problem(job.params.fin.body_length, model.length))
         if obj.type == "ARMATURE":
             _fin_for(obj, job)
@@ -143,6 +143,7 @@ def plan(scene, objects) -> Plan:
         job.delta_quaternion = np.array(obj.delta_rotation_quaternion)
         jobs.append(job)
     warnings[:0] = grouped(problems)
+    _size_from_mesh(jobs, int(scene.lifefish.seed))
 
     # One frame sweep for whatever moves on its own: animated parents, food, predator
     # and goal. Nothing moves: no sweep at all (the plan is then O(fish), not O(frames)).
@@ -214,6 +215,21 @@ def plan(scene, objects) -> Plan:
                 predator=pred, goal=goal_pts, sdf_spacing=spacing, seed=int(st.seed),
                 dt=1.0 / st.sim_rate, sense_interval=st.sense_interval / 1000.0,
                 interpolation=st.key_interpolation)
+
+
+def _size_from_mesh(jobs, seed: int) -> None:
+    """Fish with Size from Mesh simulate at their model's length and thickness (their
+    Variety's size factor undone: the models' own sizes vary)."""
+    sized = [j for j in jobs if j.model is not None and j.obj.lifefish.size_from_mesh]
+    if not sized:
+        return
+    factors = rig.size_factors([j.params for j in sized], seed, [j.seed for j in sized])
+    for j, f in zip(sized, factors):
+        try:
+            j.params = rig.sized(j.params, j.model.length, float(f), j.model.thickness)
+        except ValueError as e:
+            raise BakeError(f"Fish '{j.obj.name}': {e}: scale the model, or untick Size "
+                            "from Mesh in LifeFish > Fish") from None
 
 
 def rest_matrix(obj) -> np.ndarray:

@@ -79,6 +79,11 @@ class Model:
     width: float
     height: float
 
+    @property
+    def thickness(self) -> float:
+        """The body's diameter as a round capsule sees it: its larger cross extent."""
+        return max(self.width, self.height)
+
     def summary(self) -> str:
         r = self.reading
         return (f"Forward {rig.label(r.forward)}, Up {rig.label(r.up)}, "
@@ -348,6 +353,19 @@ def _mesh_points(ev, exact: bool) -> np.ndarray:
     return co.reshape(-1, 3).astype(np.float64)
 
 
+def _relative(child, obj) -> np.ndarray:
+    """The child's matrix in ``obj``'s space, from the local transforms down the chain
+    (exact, and the same on every frame); from world matrices where a link is not a
+    plain object parent or has constraints."""
+    m, c = np.eye(4), child
+    while c is not None and c != obj:
+        if c.parent_type != "OBJECT" or len(c.constraints):
+            return np.linalg.inv(np.array(obj.matrix_world)) @ np.array(child.matrix_world)
+        m = np.array(c.matrix_parent_inverse) @ np.array(c.matrix_basis) @ m
+        c = c.parent
+    return m
+
+
 def model_points(obj, depsgraph, exact: bool = True, cache: dict | None = None):
     """The fish's evaluated mesh vertices in its own space (``exact=False``: bound box
     corners); an armature without meshes: its bones' ends; None when nothing to read.
@@ -356,10 +374,9 @@ def model_points(obj, depsgraph, exact: bool = True, cache: dict | None = None):
     """
     meshes = _meshes(obj)
     try:
-        inv = np.linalg.inv(np.array(obj.matrix_world))
+        rels = [_relative(m, obj) for m in meshes]
     except np.linalg.LinAlgError:
         return None
-    rels = [inv @ np.array(m.matrix_world) for m in meshes]
     key = (getattr(obj.data, "name", ""), exact, tuple(
         (m.data.name, tuple(np.round(r, 9).ravel()), tuple(x.name for x in m.modifiers))
         for m, r in zip(meshes, rels)))
@@ -414,6 +431,7 @@ def read_models(objects, view_layer, matrix_of, unit: float) -> list:
     ``matrix_of(obj)`` is the fish's rest world matrix; linked copies are read once.
     """
     cache: dict = {}
+    view_layer.update()  # fish just made (Add School) have no evaluated meshes yet
     with rest_pose(objects, view_layer):
         dg = view_layer.depsgraph
         points = [model_points(o, dg, cache=cache) for o in objects]

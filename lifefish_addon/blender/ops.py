@@ -222,10 +222,12 @@ class LIFEFISH_OT_add_school(Operator):
                        + [tmpl.lifefish.seed])
         base = np.array(tmpl.matrix_world)
         base[:3, 3] = 0
+        sizes = _sizes(scene, tmpl, params.individual.variety, len(spots))
         made = []
-        for k, (pos, yaw) in enumerate(spots):
+        for k, ((pos, yaw), size) in enumerate(zip(spots, sizes)):
             new = _duplicate(tmpl)
-            m = Matrix.Translation(pos) @ Matrix.Rotation(yaw, 4, "Z") @ Matrix(base.tolist())
+            m = Matrix.Translation(pos) @ Matrix.Rotation(yaw, 4, "Z") @ \
+                Matrix.Scale(size, 4) @ Matrix(base.tolist())
             new.matrix_world = m
             new.lifefish.enabled = True
             new.lifefish.seed = seed + k
@@ -265,6 +267,15 @@ class LIFEFISH_OT_add_school(Operator):
             taken.append(p)
             out.append((p, float(rng.uniform(-math.pi, math.pi))))
         return out
+
+
+def _sizes(scene, tmpl, variety: float, count: int) -> np.ndarray:
+    """Each copy's scale: 1 + Variety * U(-1, 1) when the template takes its Size from
+    Mesh (the bake then simulates each copy at its own size), else 1."""
+    if not tmpl.lifefish.size_from_mesh or variety <= 0:
+        return np.ones(count)
+    rng = np.random.default_rng([scene.lifefish.seed, 19])
+    return 1.0 + variety * rng.uniform(-1.0, 1.0, count)
 
 
 def _hierarchy_size(obj) -> float:

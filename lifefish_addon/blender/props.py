@@ -179,6 +179,12 @@ class LIFEFISH_PG_fish(PropertyGroup):
     up_axis: EnumProperty(name="Up", items=MODEL_AXIS_ITEMS, default="AUTO",
                           description="The model's local axis that points up (dorsal; "
                                       "Auto: read from its mesh and rest pose)")
+    size_from_mesh: BoolProperty(
+        name="Size from Mesh", default=True,
+        description="Simulate the fish at its model's own length and thickness, read "
+                    "from its mesh with its scale (each copy's size is its own: Add "
+                    "School scales copies by the Variety). Off: Caudal Fin > Body Length "
+                    "with Variety, and Body Collision > Body Thickness")
     fin_axis: EnumProperty(name="Fin Axis", items=FIN_AXIS_ITEMS, default="AUTO",
                            description="The fin bone's rotation axis for the side-to-side "
                                        "swing")

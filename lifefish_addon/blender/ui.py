@@ -126,6 +126,8 @@ class LIFEFISH_PT_fish(_Sidebar, Panel):
         read = _model_lines(obj, context)
         for line in read[:1]:
             col.label(text=line, icon="MESH_DATA")
+        if read:
+            col.prop(lf, "size_from_mesh")
         if obj.type == "ARMATURE":
             col.prop(lf, "fin_bone", icon="BONE_DATA")
             col.prop(lf, "fin_axis")
@@ -140,8 +142,8 @@ class LIFEFISH_PT_fish(_Sidebar, Panel):
 
 def _model_lines(obj, context) -> list[str]:
     """What the fish's mesh says (read at the current pose), for the Fish panel:
-    'Mesh: Forward +Y, Up +Z, 80.0 x 8.0 x 17.6 mm' (length, width, height) and, for a rig, the fin's swing
-    axis and tilt. Empty when there is nothing to read."""
+    'Mesh: Forward +Y, Up +Z, 80.0 x 8.0 x 17.6 mm' (length, width, height) and, for a
+    rig, the fin's swing axis and tilt. Empty when there is nothing to read."""
     from ..core import rig
     from . import bake, fish
 

@@ -10,11 +10,13 @@ axis nearest to up, with the angle its roll leaves between the two.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from . import rng, traits
 from .mapping import axis_vector, fin_axis, model_basis
+from .params import FishParams
 
 NAMES = "XYZ"
 LENGTH_TOLERANCE = 0.10  # a body length further than this from the mesh's is warned about
@@ -192,3 +194,24 @@ def length_problem(body_length: float, mesh_length: float) -> str | None:
             f"long ({100 * (body_length / mesh_length - 1):+.0f}%), so bodies overlap or "
             f"keep apart: set Caudal Fin > Body Length to {mesh_length:.3g} or scale "
             "the model")
+
+
+def size_factors(fish: list[FishParams], seed: int, fish_seeds) -> np.ndarray:
+    """Each fish's own size factor, as the simulation draws it from its Variety
+    (``traits.per_fish``): its simulated body length is Body Length times this."""
+    keys = rng.fish_keys(seed, np.asarray(fish_seeds, dtype=np.int64))
+    drawn = traits.per_fish(list(fish), keys)["body_length"]
+    return drawn / np.array([f.fin.body_length for f in fish])
+
+
+def sized(fish: FishParams, length: float, factor: float, thickness: float) -> FishParams:
+    """``fish`` (FishParams) with the Body Length that its size ``factor``
+    (``size_factors``) turns into the model's ``length`` (m), and the model's
+    ``thickness`` (m) as Body Thickness in body lengths (at most 1)."""
+    lo, hi = 0.001, 10.0
+    if not lo <= length / factor <= hi:
+        raise ValueError(f"the model is {length:.4g} m long, outside the {lo:g}-{hi:g} m "
+                         "a body length may be")
+    tau = min(1.0, thickness / length)
+    return replace(fish, fin=replace(fish.fin, body_length=float(length / factor)),
+                   collision=replace(fish.collision, thickness=float(tau)))

@@ -61,7 +61,9 @@ def test_add_school_places_fish_inside_without_overlap(lf):
 def test_bake_keys_every_frame_with_simulator_values(lf):
     scenes.short_range(end=36)
     tank, fish = make_school(lf, count=3)
-    res = expected(lf, fish, tank)
+    # Size from Mesh: the box mesh is 0.065 m long and 0.4 body lengths tall.
+    sized = lf.params.FishParams().replace("collision", thickness=0.4)
+    res = expected(lf, fish, tank, [sized] * len(fish))
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
     frames = np.arange(1, 37)
     for i, o in enumerate(fish):

@@ -86,15 +86,26 @@ def test_explicit_fin_axis_off_up_warns_to_use_auto(lf):
     one_line(warnings, "tilted 90 degrees", "set Fin Axis to Auto")
 
 
+def test_body_length_is_the_mesh_length_by_default(lf):
+    obj, warnings = bake_rig(lf, body_length=0.065)
+    assert warnings == []
+    job = lf.bake.plan(bpy.context.scene, [obj]).jobs[0]
+    assert job.params.fin.body_length == pytest.approx(rigs.WORLD_LENGTH, rel=1e-6)
+    assert job.params.collision.thickness == pytest.approx(0.22, rel=1e-5)  # 17.6 mm
+
+
 def test_body_length_off_the_mesh_warns(lf):
-    _obj, warnings = bake_rig(lf, body_length=0.065)
+    _obj, warnings = bake_rig(lf, body_length=0.065, size_from_mesh=False)
     one_line(warnings, "Body Length is 0.065 m", "model is 0.08 m long", "-19%",
              "set Caudal Fin > Body Length to 0.08")
 
 
 def test_body_length_within_ten_percent_is_fine(lf):
-    _obj, warnings = bake_rig(lf, body_length=0.075)
+    obj, warnings = bake_rig(lf, body_length=0.075, size_from_mesh=False)
     assert warnings == []
+    job = lf.bake.plan(bpy.context.scene, [obj]).jobs[0]
+    assert job.params.fin.body_length == pytest.approx(0.075)
+    assert job.params.collision.thickness == pytest.approx(0.25)  # the parameter's
 
 
 def test_a_school_of_copies_gets_one_line(lf):
@@ -154,3 +165,49 @@ def test_auto_forward_with_up_along_it_is_an_error(lf):
     obj.lifefish.up_axis = "NEG_Y"
     with pytest.raises(lf.bake.BakeError, match="Forward Auto reads \\+Y from the mesh"):
         lf.bake.bake(bpy.context.scene)
+
+
+def world_length(obj):
+    """The rendered length: the fish's evaluated meshes along its world forward axis."""
+    bpy.context.view_layer.update()
+    dg = bpy.context.evaluated_depsgraph_get()
+    fwd = np.array(obj.matrix_world)[:3, 1]  # the model's +Y
+    fwd /= np.linalg.norm(fwd)
+    pts = []
+    for c in obj.children_recursive:
+        ev = c.evaluated_get(dg)
+        pts += [np.array(ev.matrix_world @ v.co) for v in ev.data.vertices]
+    s = np.array(pts) @ fwd
+    return float(s.max() - s.min())
+
+
+def test_add_school_sizes_vary_and_each_simulates_as_rendered(lf):
+    from importlib import import_module
+
+    scenes.short_range(end=6)
+    obj, _parent, _tank = rigs.animator_rig()
+    obj.lifefish.params.individual.variety = 0.15
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.lifefish.add_school(count=6) == {"FINISHED"}
+    fish = sorted((o for o in bpy.data.objects if o.lifefish.enabled), key=lambda o: o.name)
+    p = lf.bake.plan(bpy.context.scene, fish)
+    rendered = np.array([world_length(o) for o in fish])
+    assert np.all(np.abs(rendered / rigs.WORLD_LENGTH - 1) <= 0.15 + 1e-6)
+    assert np.ptp(rendered) > 0.05 * rigs.WORLD_LENGTH  # sizes an animator can see
+    rng = import_module(lf.pkg.__name__ + ".core.rng")
+    traits = import_module(lf.pkg.__name__ + ".core.traits")
+    keys = rng.fish_keys(p.seed, np.array([j.seed for j in p.jobs]))
+    simulated = traits.per_fish([j.params for j in p.jobs], keys)["body_length"]
+    np.testing.assert_allclose(simulated, rendered, rtol=1e-5)
+
+
+def test_without_size_from_mesh_add_school_keeps_the_size(lf):
+    scenes.short_range(end=6)
+    obj, _parent, _tank = rigs.animator_rig()
+    obj.lifefish.params.individual.variety = 0.15
+    obj.lifefish.size_from_mesh = False
+    bpy.context.view_layer.objects.active = obj
+    assert bpy.ops.lifefish.add_school(count=3) == {"FINISHED"}
+    for o in bpy.data.objects:
+        if o.lifefish.enabled:
+            assert world_length(o) == pytest.approx(rigs.WORLD_LENGTH, rel=1e-5)
