@@ -126,6 +126,7 @@ def test_fish_outside_or_larger_than_the_tank(lf):
     fish = scenes.armature_fish(location=(2, 0, 0.2))
     bake_error("Fish 'Fish' is outside the tank 'Tank'")
     fish.location = (0, 0, 0.2)
+    fish.lifefish.size_from_mesh = False  # the Body Length parameter, not the mesh's
     lf.props.set_params(fish.lifefish.params,
                         lf.params.FishParams().replace("fin", body_length=0.6))
     bake_error("fish 'Fish' .*larger than the tank")

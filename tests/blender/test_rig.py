@@ -211,3 +211,13 @@ def test_without_size_from_mesh_add_school_keeps_the_size(lf):
     for o in bpy.data.objects:
         if o.lifefish.enabled:
             assert world_length(o) == pytest.approx(rigs.WORLD_LENGTH, rel=1e-5)
+
+
+def test_a_model_scaled_larger_than_the_tank_is_refused(lf):
+    scenes.short_range(end=6)
+    scenes.tank()
+    fish = scenes.armature_fish()
+    fish.scale = (0.6 / 0.065,) * 3  # a 0.6 m model
+    with pytest.raises(lf.bake.BakeError, match="fish 'Fish' .*larger than the tank"):
+        lf.bake.bake(bpy.context.scene)
+    assert fish.animation_data is None
