@@ -306,39 +306,48 @@ def body_bones(obj, job: FishJob) -> list[BoneChannel]:
 
 # --- reading the model ---------------------------------------------------------------
 
-def _meshes(obj) -> list:
-    """The meshes that draw a fish: itself when a mesh, else its mesh children."""
+def _meshes(obj, kids: dict | None = None) -> list:
+    """The meshes that draw a fish: itself when a mesh, else its mesh children
+    (``kids``: parent name -> children, made once for a school)."""
     if obj.type == "MESH":
         return [obj]
-    return [c for c in obj.children_recursive if c.type == "MESH"]
+    if kids is None:
+        return [c for c in obj.children_recursive if c.type == "MESH"]
+    out, todo = [], list(kids.get(obj.name, ()))
+    while todo:
+        c = todo.pop()
+        out += [c] if c.type == "MESH" else []
+        todo += kids.get(c.name, ())
+    return sorted(out, key=lambda c: c.name)
 
 
-def _posed(obj) -> bool:
-    if obj.type != "ARMATURE" or obj.pose is None:
-        return False
-    eye = np.eye(4)
-    return any(not np.allclose(np.array(pb.matrix_basis), eye, atol=1e-9)
-               for pb in obj.pose.bones)
+def _children(objects) -> dict:
+    kids: dict = {}
+    for o in objects:
+        if o.parent is not None:
+            kids.setdefault(o.parent.name, []).append(o)
+    return kids
 
 
 @contextlib.contextmanager
-def rest_pose(objects, view_layer):
-    """Every posed armature fish of ``objects`` in its rest position for a while (its
-    meshes read undeformed), then as it was."""
-    arms = {o.data.name: o.data for o in objects if _posed(o)
-            and o.data.pose_position == "POSE"}
-    if not arms:
-        yield
-        return
+def undeformed(fish, kids: dict, view_layer):
+    """The meshes of the armature fish among ``fish`` undeformed for a while (their
+    Armature modifiers off: the rest shape, whatever the pose or its keys), then as
+    they were. The view layer is evaluated either way (fish just made by Add School
+    have no evaluated meshes yet)."""
+    mods = [x for o in fish if o.type == "ARMATURE" for m in _meshes(o, kids)
+            for x in m.modifiers if x.type == "ARMATURE" and x.object == o
+            and x.show_viewport]
     try:
-        for a in arms.values():
-            a.pose_position = "REST"
+        for x in mods:
+            x.show_viewport = False
         view_layer.update()
         yield
     finally:
-        for a in arms.values():
-            a.pose_position = "POSE"
-        view_layer.update()
+        if mods:
+            for x in mods:
+                x.show_viewport = True
+            view_layer.update()
 
 
 def _mesh_points(ev, exact: bool) -> np.ndarray:
@@ -366,22 +375,20 @@ def _relative(child, obj) -> np.ndarray:
     return m
 
 
-def model_points(obj, depsgraph, exact: bool = True, cache: dict | None = None):
-    """The fish's evaluated mesh vertices in its own space (``exact=False``: bound box
-    corners); an armature without meshes: its bones' ends; None when nothing to read.
-
-    ``cache`` shares the points between fish drawn by the same data (linked copies).
-    """
-    meshes = _meshes(obj)
+def _parts(obj, exact: bool, kids: dict | None):
+    """(meshes, their matrices in the fish's space, a key shared by linked copies)."""
+    meshes = _meshes(obj, kids)
     try:
         rels = [_relative(m, obj) for m in meshes]
     except np.linalg.LinAlgError:
         return None
-    key = (getattr(obj.data, "name", ""), exact, tuple(
+    key = (getattr(obj.data, "name", ""), obj.type, exact, tuple(
         (m.data.name, tuple(np.round(r, 9).ravel()), tuple(x.name for x in m.modifiers))
         for m, r in zip(meshes, rels)))
-    if cache is not None and key in cache:
-        return cache[key]
+    return meshes, rels, key
+
+
+def _points(obj, meshes, rels, depsgraph, exact: bool):
     pts = []
     for m, rel in zip(meshes, rels):
         p = _mesh_points(m.evaluated_get(depsgraph), exact)
@@ -391,11 +398,15 @@ def model_points(obj, depsgraph, exact: bool = True, cache: dict | None = None):
         pts = [np.array([tuple(v) for b in obj.data.bones for v in (b.head_local,
                                                                     b.tail_local)])]
     out = np.concatenate(pts) if pts else None
-    if out is not None and len(out) < 2:
-        out = None
-    if cache is not None:
-        cache[key] = out
-    return out
+    return out if out is not None and len(out) >= 2 else None
+
+
+def model_points(obj, depsgraph, exact: bool = True):
+    """The fish's evaluated mesh vertices in its own space (``exact=False``: bound box
+    corners); an armature without meshes: its bones' ends; None when nothing to read.
+    """
+    parts = _parts(obj, exact, None)
+    return None if parts is None else _points(obj, *parts[:2], depsgraph, exact)
 
 
 def fin_tip(obj) -> np.ndarray | None:
@@ -408,9 +419,13 @@ def fin_tip(obj) -> np.ndarray | None:
         return None
 
 
-def read_model(obj, points, matrix: np.ndarray, unit: float) -> Model | None:
+def read_model(obj, points, matrix: np.ndarray, unit: float,
+               cache: dict | None = None) -> Model | None:
     """What the fish's ``points`` say, placed by its rest world ``matrix`` (4x4, Blender
-    units) with ``unit`` metres per Blender unit; None without points."""
+    units) with ``unit`` metres per Blender unit; None without points.
+
+    ``cache`` keeps the readings of a school's copies (the same points, fin and up).
+    """
     if points is None:
         return None
     m = np.asarray(matrix, float)[:3, :3]
@@ -418,7 +433,16 @@ def read_model(obj, points, matrix: np.ndarray, unit: float) -> Model | None:
         world_up = np.linalg.solve(m, [0.0, 0.0, 1.0])
     except np.linalg.LinAlgError:
         return None
-    r = rig.read(points, fin_tip(obj), world_up)
+    cache = {} if cache is None else cache
+    fin_key = ("fin", getattr(obj.data, "name", ""), obj.type, obj.lifefish.fin_bone)
+    if fin_key not in cache:
+        cache[fin_key] = fin_tip(obj)
+    tip = cache[fin_key]
+    key = (id(points), None if tip is None else tuple(tip),
+           tuple(np.round(world_up / np.linalg.norm(world_up), 6)))
+    if key not in cache:
+        cache[key] = rig.read(points, tip, world_up)
+    r = cache[key]
     scale = np.linalg.norm(m, axis=0) * unit
     along = {a: scale["XYZ".index(a[-1])] for a in (r.forward, r.up)}
     side = scale[3 - "XYZ".index(r.forward[-1]) - "XYZ".index(r.up[-1])]
@@ -426,16 +450,24 @@ def read_model(obj, points, matrix: np.ndarray, unit: float) -> Model | None:
 
 
 def read_models(objects, view_layer, matrix_of, unit: float) -> list:
-    """What each fish's meshes say (``Model`` or None), read in the rest position.
+    """What each fish's meshes say (``Model`` or None), read in the rest shape.
 
     ``matrix_of(obj)`` is the fish's rest world matrix; linked copies are read once.
     """
-    cache: dict = {}
-    view_layer.update()  # fish just made (Add School) have no evaluated meshes yet
-    with rest_pose(objects, view_layer):
+    objects = list(objects)
+    kids = _children(view_layer.objects)
+    parts = [_parts(o, True, kids) for o in objects]
+    first: dict = {}  # one fish per rig is read, its copies share its points
+    for i, pr in enumerate(parts):
+        if pr is not None:
+            first.setdefault(pr[2], i)
+    with undeformed([objects[i] for i in first.values()], kids, view_layer):
         dg = view_layer.depsgraph
-        points = [model_points(o, dg, cache=cache) for o in objects]
-    return [read_model(o, p, matrix_of(o), unit) for o, p in zip(objects, points)]
+        points = {k: _points(objects[i], *parts[i][:2], dg, True)
+                  for k, i in first.items()}
+    reads: dict = {}
+    return [None if pr is None else read_model(o, points[pr[2]], matrix_of(o), unit, reads)
+            for o, pr in zip(objects, parts)]
 
 
 def grouped(problems: dict) -> list[str]:

@@ -65,6 +65,10 @@ def animator_rig(name="Guppy", roll_degrees=0.0, location=(0.0, 0.0, 0.0)):
         prev = eb
     bpy.ops.object.mode_set(mode="OBJECT")
     body = scenes.link(bpy.data.objects.new(name + "Body", fish_mesh(name + "Mesh", length)))
+    tail = [v.index for v in body.data.vertices if v.co.y < -0.25 * length]
+    body.vertex_groups.new(name="body_root").add(
+        [i for i in range(len(body.data.vertices)) if i not in tail], 1.0, "REPLACE")
+    body.vertex_groups.new(name="tail_ctrl").add(tail, 1.0, "REPLACE")
     body.parent = obj
     body.modifiers.new("Armature", "ARMATURE").object = obj
     obj.lifefish.enabled = True

@@ -127,10 +127,15 @@ def test_read_at_rest_after_a_bake_and_pose_kept(lf):
     scene = bpy.context.scene
     scene.frame_set(30)
     before = {b.name: np.array(b.matrix) for b in obj.pose.bones}
+    bpy.context.view_layer.update()
+    posed = lf.pkg.blender.ui._model_lines(obj, bpy.context)[0]  # the swung tail
+    assert posed != "Mesh: Forward +Y, Up +Z, 80.0 x 8.0 x 17.6 mm", posed
     job = lf.bake.plan(scene, [obj]).jobs[0]
     assert (job.forward, job.up) == ("POS_Y", "POS_Z")
     assert job.model.length == pytest.approx(rigs.WORLD_LENGTH, rel=1e-4)
-    assert obj.data.pose_position == "POSE"
+    assert job.model.width == pytest.approx(0.008, rel=1e-4)  # the rest shape's
+    (body,) = obj.children
+    assert body.modifiers["Armature"].show_viewport  # read undeformed, then put back
     bpy.context.view_layer.update()
     for b in obj.pose.bones:
         np.testing.assert_allclose(np.array(b.matrix), before[b.name], atol=1e-6)
