@@ -93,6 +93,7 @@ def test_tail_beat_frequency_follows_speed():
     assert np.max(np.abs(res.fin_angle)) <= math.radians(fp.fin.fin_max_angle) + 1e-12
 
 
+@pytest.mark.slow
 def test_fifty_fish_ten_minutes_never_leave_tank():
     res = run("sapphire_devil", n=50, seconds=600, fps=12)
     local = TANK.to_local(res.position)
@@ -116,6 +117,7 @@ def _stats(preset):
     return float(np.std(acc)), float(turn[free].mean())
 
 
+@pytest.mark.slow
 def test_patterns_separate_as_table_2_says():
     s = {p: _stats(p) for p in ("p1", "p2", "p3", "p4")}
     for sudden in ("p3", "p4"):

@@ -189,6 +189,7 @@ def test_trajectorytools_recordings_are_read(tmp_path):
     assert plain.position.shape == (300, 100, 2)
 
 
+@pytest.mark.slow
 def test_analyze_and_compare_recordings_and_simulations(tmp_path, capsys):
     require("matplotlib", "matplotlib")
     rec = recording(LARGE, tmp_path)

@@ -15,6 +15,9 @@ import viewer_metrics as vm  # noqa: E402
 
 from lifefish_addon.core.params import load_preset  # noqa: E402
 
+# The viewer targets are validations of whole runs: the full tier runs them.
+pytestmark = pytest.mark.slow
+
 PAPER_SKEWNESS = -0.05475  # eq. 1, the filmed Sapphire devil
 
 

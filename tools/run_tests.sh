@@ -21,7 +21,7 @@ QUICK=()
 if [ "${1-}" = "--quick" ]; then
   shift
   QUICK=(-m "not slow")
-  MARK_BPY="not slow"
+  MARK_BPY="bpy and not slow"
   BPY_VERSIONS=${LIFEFISH_BPY-"5.0.1"}
   LIGHT_VERSIONS=${LIFEFISH_LIGHT-""}
 else
