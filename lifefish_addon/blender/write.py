@@ -22,6 +22,18 @@ class Plan(Protocol):
     interpolation: str
 
 
+# One F-curve, on a path no object has, that ties each fish's action to its fish in FBX
+# files. Blender's FBX exporter, at its default (All Actions), writes for every animated
+# object every action in the file whose F-curves all resolve on that object, besides its
+# own: every fish's action fits every fish of a school of like rigs (and a transforms-only
+# action fits any animated object), so each fish got every fish's motion, and Blender's
+# importer then plays the first one it reads. An object's own assigned action is taken
+# without that check, so this F-curve keeps a fish's action off every other object and
+# costs nothing else (it animates no property; glTF and USD ignore it).
+TAKE_TAG = ('["lifefish_own_take"]', 0)
+TAKE_GROUP = "LifeFish"
+
+
 # --- writing (all or nothing) --------------------------------------------------------
 
 def baked_bones(obj) -> list[dict]:
@@ -45,7 +57,7 @@ def owned_channels(obj) -> list[tuple[str, int]]:
     lf = obj.lifefish
     if not lf.baked:
         return []
-    out = list(OBJECT_CHANNELS)
+    out = [*OBJECT_CHANNELS, TAKE_TAG]
     if lf.baked_fin_bone and lf.baked_fin_index >= 0:
         out.append((fin_data_path(lf.baked_fin_bone), lf.baked_fin_index))
     out += [(fin_data_path(r["bone"]), int(r["index"])) for r in baked_bones(obj)]
@@ -152,8 +164,11 @@ def _write_fish(job: FishJob, chans: dict, frames: np.ndarray,
         keys.write_channel(obj, path, index, frames, values, replace_ranges=old_range,
                            group=group, curves=curves, interpolation=interpolation)
     for path, index in old_owned:  # a bone channel of an earlier bake no longer baked
-        if (path, index) not in chans:
+        if (path, index) not in chans and (path, index) != TAKE_TAG:
             keys.remove_range(obj, path, index, *old_range[0])
+    ends = np.unique(frames[[0, -1]])  # the tag spans the bake, as the action does
+    keys.write_channel(obj, *TAKE_TAG, ends, np.zeros(len(ends)), replace_ranges=old_range,
+                       group=TAKE_GROUP, curves=curves)
     if lf.baked and lf.baked_fin_bone and lf.baked_fin_bone != job.fin_bone:
         _restore_bone(obj)
     new_names = {r["bone"] for r in records}
@@ -204,7 +219,7 @@ class Writer:
         while self.next < len(jobs):
             job, chans = jobs[self.next], self.channels[self.next]
             obj = job.obj
-            wanted = sorted(set(owned_channels(obj)) | set(chans))
+            wanted = sorted(set(owned_channels(obj)) | set(chans) | {TAKE_TAG})
             snap = keys.snapshot(obj, wanted)
             self.done.append((obj, snap, _save_state(obj, _touched_bones(obj, job))))
             _write_fish(job, chans, self.plan.frames, self.plan.interpolation)
