@@ -189,7 +189,8 @@ def test_user_keys_survive_bake_rebake_and_clear(lf):
         names = {f.name for f in fish}
         out = {key: v for key, v in k.items() if not (key[0] in names and (
             key[1] in ("location", "rotation_quaternion") or "caudal_fin" in key[1]
-            or "spine" in key[1]))}  # spine bones bend into turns (Body > Turn Bend)
+            or "spine" in key[1] or "lifefish_own_take" in key[1]))}  # spine bones bend
+        # into turns (Body > Turn Bend); the take tag is the bake's (write.TAKE_TAG)
         loc = {key: v for key, v in k.items() if key[0] == o.name and key[1] == "location"}
         outside = {key: v["co"][v["co"][:, 0] > 24] for key, v in loc.items()}
         return out, outside

@@ -87,7 +87,7 @@ def test_mesh_and_empty_fish_bake_transforms_only_and_say_so(lf):
                for w in res.warnings) == 2
     for o in (fish, me):
         assert scenes.fcurve_values(o, "location", 0)[0].tolist() == list(range(1, 7))
-        assert len(scenes.all_keys([o])) == 7
+        assert len(scenes.all_keys([o])) == 7 + 1  # and the take tag (write.TAKE_TAG)
 
 
 @pytest.mark.parametrize("case", ["missing", "deleted", "unlinked", "zero", "flat_scale",
