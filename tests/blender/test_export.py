@@ -16,6 +16,7 @@ The scene has no lights: Blender 5.0.1's FBX importer fails on a file with Cycle
 """
 
 import importlib
+import re
 
 import numpy as np
 import pytest
@@ -44,6 +45,7 @@ def _school():
     fish = []
     for k, name in enumerate(NAMES):
         obj = scenes.body_fish(name, location=(-0.2 + 0.2 * k, 0.03 * k, 0.15 + 0.04 * k))
+        obj.data.name = "Fish"  # like the sample's rigs (the USD import's names clash)
         _skin(obj)
         fish.append(obj)
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
@@ -84,16 +86,27 @@ def _original(name):
     return obj, obj
 
 
-def _imported(name):
-    """The imported object that carries the fish's world transform, and its rig.
+def _imported(fmt):
+    """A lookup of the imported object that carries a fish's world transform, and its rig.
 
-    glTF and FBX keep the object's name; USD makes the object an Xform prim named with
-    '_' for '.', with the skeleton as a child armature."""
-    obj = bpy.data.objects.get(name) or bpy.data.objects.get(name.replace(".", "_"))
-    assert obj is not None, f"no imported object for fish '{name}'"
-    rigs = [o for o in (obj, *obj.children) if o.type == "ARMATURE"]
-    assert rigs, f"imported fish '{name}' has no armature"
-    return obj, rigs[0]
+    glTF and FBX keep the object's name. USD makes the object an Xform prim named with
+    '_' for '.' and the skeleton a child armature named after the armature data; where
+    that name came first (as in the sample, and in this scene), Blender gives the Xform's
+    empty a '.001'-style suffix."""
+    def usd(name):
+        prim = name.replace(".", "_")
+        found = [o for o in bpy.data.objects if o.type == "EMPTY"
+                 and re.sub(r"\.\d{3}$", "", o.name) == prim]
+        assert len(found) == 1, f"usd: {len(found)} imported objects for fish '{name}'"
+        return found[0]
+
+    def lookup(name):
+        obj = usd(name) if fmt == "usd" else bpy.data.objects.get(name)
+        assert obj is not None, f"{fmt}: no imported object for fish '{name}'"
+        rigs = [o for o in (obj, *obj.children) if o.type == "ARMATURE"]
+        assert len(rigs) == 1, f"{fmt}: imported fish '{name}' has {len(rigs)} armatures"
+        return obj, rigs[0]
+    return lookup
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +150,7 @@ def test_export_carries_every_fish(baked, tmp_path, fmt):
     out = tmp_path / f"school.{ext}"
     _export(fmt, out, settings)
     _import(fmt, out)
-    got = _motion(_imported)
+    got = _motion(_imported(fmt))
     for name in NAMES:
         err = max(np.linalg.norm(got[(name, f)][0] - want[(name, f)][0]) for f in FRAMES)
         assert err < 1e-3, f"{fmt}: fish '{name}' is {1000 * err:.2f} mm off"
