@@ -10,6 +10,12 @@ The settings each exporter is given are the ones the README's Exporting section 
   players) plays only the first: one fish would move. No layout of one action per fish
   changes that.
 - USD: ``export_animation=True``. Without it the USD exporter writes no animation at all.
+- FBX as one take of the whole school (``bake_anim_use_all_actions=False``,
+  ``bake_anim_use_nla_strips=False``: what an engine that plays one take at a time wants):
+  that take's times are the scene's own (frame f at f/fps) while Blender's FBX importer
+  adds its Animation Offset (``anim_offset``, 1 frame by default) meant for the per-action
+  takes that start at time 0, so it is read back with ``anim_offset=0``; at 1 every fish
+  is one frame late.
 
 The scene has no lights: Blender 5.0.1's FBX importer fails on a file with Cycles lights
 (the shipped sample has them), which is no matter of the animation.
@@ -29,10 +35,12 @@ from blender_env import ADDON, enable_addon  # noqa: E402
 FRAMES = (1, 12, 24)  # first, middle and last frame of the bake
 NAMES = ("Fish", "Fish.001", "Fish.002")
 TAIL = "caudal_fin"
-FORMATS = {
-    "fbx": ("fbx", {}),
-    "gltf": ("glb", {"export_animation_mode": "ACTIVE_ACTIONS"}),
-    "usd": ("usdc", {"export_animation": True}),
+FORMATS = {  # case: (format, file extension, export settings, import settings)
+    "fbx": ("fbx", "fbx", {}, {}),
+    "fbx_one_take": ("fbx", "fbx", {"bake_anim_use_all_actions": False,
+                                    "bake_anim_use_nla_strips": False}, {"anim_offset": 0.0}),
+    "gltf": ("gltf", "glb", {"export_animation_mode": "ACTIVE_ACTIONS"}, {}),
+    "usd": ("usd", "usdc", {"export_animation": True}, {}),
 }
 
 
@@ -126,39 +134,41 @@ def _export(fmt: str, path, settings: dict) -> None:
         bpy.ops.wm.usd_export(filepath=str(path), **settings)
 
 
-def _import(fmt: str, path) -> None:
+def _import(fmt: str, path, settings: dict) -> None:
     bpy.ops.wm.read_factory_settings(use_empty=True)
     if fmt == "fbx":
-        bpy.ops.import_scene.fbx(filepath=str(path))
+        bpy.ops.import_scene.fbx(filepath=str(path), **settings)
     elif fmt == "gltf":
-        bpy.ops.import_scene.gltf(filepath=str(path))
+        bpy.ops.import_scene.gltf(filepath=str(path), **settings)
     else:
-        bpy.ops.wm.usd_import(filepath=str(path))
+        bpy.ops.wm.usd_import(filepath=str(path), **settings)
 
 
 def _angle(q1, q2) -> float:
     return float(2 * np.arccos(min(1.0, abs(float(np.dot(q1, q2))))))
 
 
-@pytest.mark.parametrize("fmt", sorted(FORMATS))
-def test_export_carries_every_fish(baked, tmp_path, fmt):
+@pytest.mark.parametrize("case", sorted(FORMATS))
+def test_export_carries_every_fish(baked, tmp_path, case):
     """Re-imported into an empty file, every fish is within 1 mm of where it was at the
     first, middle and last frame, and its tail swings."""
     blend, want = baked
-    ext, settings = FORMATS[fmt]
+    fmt, ext, settings, import_settings = FORMATS[case]
     bpy.ops.wm.open_mainfile(filepath=str(blend))
     out = tmp_path / f"school.{ext}"
     _export(fmt, out, settings)
-    _import(fmt, out)
+    _import(fmt, out, import_settings)
     got = _motion(_imported(fmt))
     for name in NAMES:
         err = max(np.linalg.norm(got[(name, f)][0] - want[(name, f)][0]) for f in FRAMES)
-        assert err < 1e-3, f"{fmt}: fish '{name}' is {1000 * err:.2f} mm off"
+        assert err < 1e-3, f"{case}: fish '{name}' is {1000 * err:.2f} mm off"
         swing = max(_angle(got[(name, FRAMES[0])][1], got[(name, f)][1]) for f in FRAMES)
-        assert swing > 1e-3, f"{fmt}: the tail of fish '{name}' does not move"
+        assert swing > 1e-3, f"{case}: the tail of fish '{name}' does not move"
     # the original moved and swung too (else the comparison above proves little)
     assert min(np.linalg.norm(want[(n, FRAMES[0])][0] - want[(n, FRAMES[-1])][0])
                for n in NAMES) > 5e-3
+    assert min(max(_angle(want[(n, FRAMES[0])][1], want[(n, f)][1]) for f in FRAMES)
+               for n in NAMES) > 1e-3
 
 
 def _tag():
