@@ -1,5 +1,9 @@
 """Writing a bake's keys all or nothing, and clearing them: the channels a bake owns,
-the state it saves and restores."""
+the state it saves and restores.
+
+The keys are held as exporters want them: one action per fish, assigned as its active
+action (and slot), used by no other fish, no NLA tracks; and each action carries the take
+tag (``TAKE_TAG``) that keeps it off every other object in an FBX file."""
 
 from __future__ import annotations
 
