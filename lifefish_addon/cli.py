@@ -84,9 +84,13 @@ def _parser() -> argparse.ArgumentParser:
                 "were skipped, exit status 0.")
     _track_flags(a)
     c = sub.add_parser("compare", help="overlay recordings and simulations; metric table")
-    c.add_argument("inputs", nargs="+", help="two or more .npz / .npy / .csv files")
+    c.add_argument("inputs", nargs="+", help="two or more .npz / .npy / .csv files (one "
+                   "recording and any .npz with --discriminate)")
     c.add_argument("--out", required=True, help="output folder")
     _track_flags(c)
+    from .discriminate import add_arguments
+
+    add_arguments(c)
     f = sub.add_parser("fit", help="infer a preset from a recording (no bpy)")
     f.add_argument("tracks", help="idtracker.ai .npy or track,frame,x,y .csv")
     f.add_argument("--out", required=True, help="preset .json to write")
@@ -177,9 +181,26 @@ def cmd_analyze(args) -> int:
     return 0
 
 
+def _discriminate(args) -> int:
+    from .core.tracks import TrackError
+    from .discriminate import NoSklearn, run, table_markdown
+
+    try:
+        result = run(args, _track_kwargs(args), DEFAULT_SPECIES)
+    except (NoSklearn, TrackError, ValueError, OSError, KeyError) as e:
+        raise CliError(str(e)) from None
+    print(table_markdown(result), end="")
+    print(f"wrote {args.out}/blind.md, blind.json")
+    return 0
+
+
 def cmd_compare(args) -> int:
+    if args.discriminate and len(args.inputs) == 1:
+        return _discriminate(args)
     if len(args.inputs) < 2:
         raise CliError("compare needs at least two files")
+    if args.discriminate:
+        _discriminate(args)
     from .compare import compare, table_markdown
     from .core.analysis import jsonable
     from .core.tracks import TrackError
