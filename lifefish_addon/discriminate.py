@@ -46,12 +46,27 @@ def sklearn_parts() -> dict[str, Any]:
     """The scikit-learn pieces the test uses, imported on first use."""
     try:
         from sklearn.ensemble import GradientBoostingClassifier
-        from sklearn.metrics import balanced_accuracy_score, roc_auc_score
         from sklearn.model_selection import StratifiedGroupKFold
     except ImportError:
         raise NoSklearn(INSTALL) from None
-    return {"model": GradientBoostingClassifier, "balanced": balanced_accuracy_score,
-            "auc": roc_auc_score, "folds": StratifiedGroupKFold}
+    return {"model": GradientBoostingClassifier, "folds": StratifiedGroupKFold}
+
+
+def roc_auc(y: np.ndarray, score: np.ndarray) -> float:
+    """ROC AUC of ``score`` for class 1: the Mann-Whitney U over n1 n0, ties counted
+    half (average ranks); NaN unless both classes are present."""
+    y = np.asarray(y).astype(bool)
+    n1, n0 = int(y.sum()), int((~y).sum())
+    if n1 == 0 or n0 == 0:
+        return math.nan
+    _, inv, counts = np.unique(score, return_inverse=True, return_counts=True)
+    ranks = (np.cumsum(counts) - (counts - 1) / 2.0)[inv]  # average rank, 1-based
+    return float((ranks[y].sum() - n1 * (n1 + 1) / 2.0) / (n1 * n0))
+
+
+def balanced_accuracy(y: np.ndarray, predicted: np.ndarray) -> float:
+    """Mean over the classes present of the share of their windows predicted right."""
+    return float(np.mean([np.mean(predicted[y == c] == c) for c in np.unique(y)]))
 
 
 @dataclass
@@ -86,14 +101,14 @@ def _groups(a: Sample, b: Sample, same_fish: bool) -> np.ndarray:
     return np.concatenate([block(a), block(b)])
 
 
-def feature_auc(y: np.ndarray, x: np.ndarray, sk: dict[str, Any]) -> np.ndarray:
+def feature_auc(y: np.ndarray, x: np.ndarray) -> np.ndarray:
     """Each feature's own ROC AUC for class 1 over its finite windows (NaN if constant
     or one class is missing)."""
     out = np.full(x.shape[1], np.nan)
     for j in range(x.shape[1]):
         ok = np.isfinite(x[:, j])
-        if np.unique(y[ok]).size == 2 and np.ptp(x[ok, j]) > 0:
-            out[j] = sk["auc"](y[ok], x[ok, j])
+        if ok.any() and np.ptp(x[ok, j]) > 0:
+            out[j] = roc_auc(y[ok], x[ok, j])
     return out
 
 
@@ -103,14 +118,14 @@ def _fill(train: np.ndarray, x: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(x), x, np.where(np.isfinite(med), med, 0.0))
 
 
-def _score(sk, y: np.ndarray, p: np.ndarray) -> float:
+def _score(y: np.ndarray, p: np.ndarray) -> float:
     """AUC where the test fold holds both classes, else balanced accuracy."""
     if np.unique(y).size == 2:
-        return float(sk["auc"](y, p))
-    return float(sk["balanced"](y, (p > 0.5).astype(int)))
+        return roc_auc(y, p)
+    return balanced_accuracy(y, (p > 0.5).astype(int))
 
 
-def permutation_drop(sk, model, x: np.ndarray, y: np.ndarray, rng: np.random.Generator
+def permutation_drop(model, x: np.ndarray, y: np.ndarray, rng: np.random.Generator
                      ) -> np.ndarray:
     """Mean drop of the test fold's score when each feature's column is shuffled
     (PERMUTATION_REPEATS shuffles each; all copies predicted in one call)."""
@@ -119,8 +134,8 @@ def permutation_drop(sk, model, x: np.ndarray, y: np.ndarray, rng: np.random.Gen
     for c in range(copies.shape[0]):
         copies[c, :, c // PERMUTATION_REPEATS] = x[rng.permutation(n), c // PERMUTATION_REPEATS]
     p = model.predict_proba(copies.reshape(-1, f))[:, 1].reshape(copies.shape[0], n)
-    base = _score(sk, y, model.predict_proba(x)[:, 1])
-    drops = np.array([base - _score(sk, y, row) for row in p])
+    base = _score(y, model.predict_proba(x)[:, 1])
+    drops = np.array([base - _score(y, row) for row in p])
     return drops.reshape(f, PERMUTATION_REPEATS).mean(axis=1)
 
 
@@ -132,9 +147,9 @@ def _fold(sk, x, y, train, test, seed) -> tuple[float, float, np.ndarray]:
     model = sk["model"](random_state=seed)
     model.fit(xtr, y[train], sample_weight=(len(train) / (2.0 * w))[y[train]])
     p = model.predict_proba(xte)[:, 1]
-    bal = float(sk["balanced"](y[test], (p > 0.5).astype(int)))
-    auc = float(sk["auc"](y[test], p)) if np.unique(y[test]).size == 2 else math.nan
-    drop = permutation_drop(sk, model, xte, y[test], np.random.default_rng(seed))
+    bal = balanced_accuracy(y[test], (p > 0.5).astype(int))
+    auc = roc_auc(y[test], p)
+    drop = permutation_drop(model, xte, y[test], np.random.default_rng(seed))
     return bal, auc, drop
 
 
@@ -153,7 +168,7 @@ def classify(a: Sample, b: Sample, *, same_fish: bool = False, seed: int = 0,
     folds = [_fold(sk, x, y, tr, te, seed) for tr, te in split.split(x, y, groups)]
     bal, auc = np.array([f[0] for f in folds]), np.array([f[1] for f in folds])
     imp = np.mean([f[2] for f in folds], axis=0)
-    own = feature_auc(y, x, sk)
+    own = feature_auc(y, x)
     order = np.argsort(-imp)[:TOP]
     top = [{"feature": names[j], "importance": float(imp[j]),
             "auc": float(own[j]), "median_a": float(np.nanmedian(a.x[:, j])),
@@ -256,7 +271,8 @@ def _features_cell(result: dict[str, Any]) -> str:
 def table_markdown(result: dict[str, Any]) -> str:
     """The blind-test table: one row per comparison, raw and observed."""
     head = ["", "balanced accuracy, raw", "AUC, raw", "balanced accuracy, observed",
-            "AUC, observed", "top features (observed; median real, other)"]
+            "AUC, observed",
+            "top features, observed (AUC; median of the recording, of the other)"]
     lines = [f"Blind test of {result['recording']}, {result['span_s'][0]:.1f}-"
              f"{result['span_s'][1]:.1f} s: {result['window_s']:g} s windows every "
              f"{result['stride_s']:g} s at {result['rate_hz']:g} fps, {result['folds']} folds "

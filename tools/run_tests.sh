@@ -37,8 +37,8 @@ NUMPY_CORE=2.4.6
 NUMPY_BPY=1.26.4
 
 echo "== core (numpy, no bpy)"
-venv "$VENVS/.venv-core" "numpy-$NUMPY_CORE pytest-* hypothesis-* matplotlib-* ruff-*" \
-  "numpy==$NUMPY_CORE" pytest hypothesis matplotlib ruff
+venv "$VENVS/.venv-core" "numpy-$NUMPY_CORE pytest-* hypothesis-* matplotlib-* ruff-* scikit_learn-*" \
+  "numpy==$NUMPY_CORE" pytest hypothesis matplotlib ruff scikit-learn
 "$VENVS/.venv-core/bin/ruff" check .
 "$VENVS/.venv-core/bin/python" -m pytest -q "$@"
 

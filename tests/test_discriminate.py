@@ -1,0 +1,138 @@
+"""The blind test of ``compare --discriminate`` (discriminate.py, issue 18)."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import numpy as np
+import pytest
+from recordings import LARGE, SMALL, recording
+
+from lifefish_addon import cli, discriminate
+from lifefish_addon.core import tracks, walk, windows
+
+BLM = 0.035
+
+
+def _sample(x: np.ndarray, n_fish: int) -> discriminate.Sample:
+    fish = np.arange(len(x)) % n_fish
+    return discriminate.Sample(x, fish, np.arange(len(x)) // n_fish * 1.0)
+
+
+def test_without_sklearn_compare_discriminate_says_how_to_install(monkeypatch, tmp_path,
+                                                                   capsys):
+    monkeypatch.setitem(sys.modules, "sklearn", None)  # import sklearn raises ImportError
+    code = cli.main(["compare", str(tmp_path / "any.npy"), "--discriminate",
+                     "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1
+    assert "pip install scikit-learn" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys):
+    pytest.importorskip("sklearn")
+    code = cli.main(["compare", str(tmp_path / "a.npz"), "--discriminate",
+                     "--out", str(tmp_path / "out")])
+    assert code == 2
+    assert "exactly one recording" in capsys.readouterr().err
+
+
+def test_classifier_tells_different_windows_apart_and_not_alike_ones():
+    pytest.importorskip("sklearn")
+    rng = np.random.default_rng(0)
+    n, f = 120, len(windows.FEATURES)
+    a = rng.normal(0.0, 1.0, (n, f))
+    shifted = rng.normal(0.0, 1.0, (n, f))
+    shifted[:, 3] += 3.0  # one feature, three sd apart
+    same = rng.normal(0.0, 1.0, (n, f))
+    apart = discriminate.classify(_sample(a, 10), _sample(shifted, 10))
+    alike = discriminate.classify(_sample(a, 10), _sample(same, 10))
+    assert apart["balanced_accuracy"]["mean"] > 0.9 and apart["auc"]["mean"] > 0.95
+    assert apart["top_features"][0]["feature"] == windows.FEATURES[3]
+    assert apart["feature_auc"][windows.FEATURES[3]] > 0.95
+    assert alike["balanced_accuracy"]["mean"] < 0.65
+    assert len(apart["balanced_accuracy"]["folds"]) == discriminate.FOLDS
+    again = discriminate.classify(_sample(a, 10), _sample(shifted, 10))
+    np.testing.assert_allclose(again["auc"]["folds"], apart["auc"]["folds"], atol=1e-12)
+
+
+def test_folds_group_by_fish_and_by_time_block_for_one_fish():
+    rng = np.random.default_rng(1)
+    a, b = _sample(rng.normal(size=(40, 2)), 8), _sample(rng.normal(size=(40, 2)), 8)
+    g = discriminate._groups(a, b, same_fish=False)
+    assert set(g[:40]) == set(range(8)) and set(g[40:]) == set(range(8, 16))
+    assert set(discriminate._groups(a, b, same_fish=True)) == set(range(8))
+    one = _sample(rng.normal(size=(40, 2)), 1)
+    blocks = discriminate._groups(one, one, same_fish=False)
+    assert set(blocks) == set(range(discriminate.FOLDS))
+    assert np.all(np.diff(blocks[:40]) >= 0)  # blocks follow time
+
+
+@pytest.fixture(scope="module")
+def large(tmp_path_factory):
+    return tracks.load_tracks(recording(LARGE, tmp_path_factory.mktemp("rec")),
+                              body_length_m=BLM)
+
+
+@pytest.mark.slow
+def test_power_a_random_walk_is_caught_and_real_halves_are_not(large):
+    """On the 15-fish recording: a correlated random walk with the recording's speeds is
+    caught above 0.9 balanced accuracy, raw and with the tracker's noise and gaps (noise
+    alone does not pass the test); the recording's halves stay near chance."""
+    pytest.importorskip("sklearn")
+    from lifefish_addon.core import observation
+
+    real = discriminate.sample(large.position, large.fps, large.arena, 4.0, 1.0)
+    n_t, n = large.position.shape[:2]
+    rw = walk.random_walk(large.position, large.fps, large.arena, n, n_t,
+                          np.random.default_rng(3))
+    seen, _ = observation.observe(rw, large.position, large.fps, np.random.default_rng(4))
+    for track in (rw, seen):
+        got = discriminate.classify(real, discriminate.sample(track, large.fps, large.arena,
+                                                              4.0, 1.0))
+        assert got["balanced_accuracy"]["mean"] > 0.9, got["balanced_accuracy"]
+    half = large.duration_s / 2
+    for names in (windows.FEATURES,
+                  tuple(f for f in windows.FEATURES if f not in windows.WALL_FEATURES)):
+        a, b = (discriminate.sample(r.position, large.fps, large.arena, 4.0, 1.0, names)
+                for r in (large.window(0, half), large.window(half, large.duration_s)))
+        got = discriminate.classify(a, b, same_fish=True, names=names)
+        assert got["balanced_accuracy"]["mean"] < 0.65, (len(names), got["balanced_accuracy"])
+
+
+@pytest.mark.slow
+def test_compare_discriminate_writes_the_table(tmp_path, capsys):
+    """The command end to end on the 8-fish recording: LifeFish (zebrafish) judged on the
+    second half, the two reference rows, raw and observed."""
+    pytest.importorskip("sklearn")
+    path = recording(SMALL, tmp_path)
+    rec = tracks.load_tracks(path, body_length_m=BLM)
+    span = f"{rec.duration_s / 2:.3f},{rec.duration_s:.3f}"
+    out = tmp_path / "blind"
+    assert cli.main(["compare", str(path), "--discriminate", "--body-length-m", str(BLM),
+                     "--span", span, "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    result = json.loads((out / "blind.json").read_text())
+    rows = [r["row"] for r in result["rows"]]
+    assert rows == ["LifeFish (zebrafish)", discriminate.HALVES_ROW, discriminate.WALK_ROW]
+    assert all(r in printed for r in rows) and (out / "blind.md").is_file()
+    for r in result["rows"]:
+        for kind in ("raw", "observed"):
+            assert 0.0 <= r[kind]["balanced_accuracy"]["mean"] <= 1.0
+            assert len(r[kind]["top_features"]) == discriminate.TOP
+    assert result["noise_sd_bl"] > 0.0 and result["rows"][0]["noise_sd_added_bl"] > 0.0
+    assert result["span_s"] == pytest.approx([rec.duration_s / 2, rec.duration_s], abs=1e-3)
+
+
+def test_roc_auc_and_balanced_accuracy_known_answers():
+    y = np.array([0, 0, 1, 1])
+    assert discriminate.roc_auc(y, np.array([0.1, 0.4, 0.35, 0.8])) == pytest.approx(0.75)
+    assert discriminate.roc_auc(y, np.array([0.5, 0.5, 0.5, 0.5])) == pytest.approx(0.5)
+    assert discriminate.roc_auc(y, np.array([0.1, 0.2, 0.3, 0.4])) == pytest.approx(1.0)
+    assert np.isnan(discriminate.roc_auc(np.zeros(3), np.arange(3.0)))
+    # 3 of 4 of class 0 right, 1 of 2 of class 1: (0.75 + 0.5) / 2
+    yy = np.array([0, 0, 0, 0, 1, 1])
+    assert discriminate.balanced_accuracy(yy, np.array([0, 0, 0, 1, 1, 0])) == \
+        pytest.approx(0.625)

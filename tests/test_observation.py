@@ -1,0 +1,84 @@
+"""The blind test's observation model (core/observation.py) and random walk (core/walk.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lifefish_addon.core import analysis, observation, tracks, walk
+
+FPS = 32.0
+
+
+def _circles(n_frames: int = 2000, n_fish: int = 3) -> np.ndarray:
+    """Fish on circles of 5 BL at 1 rad/s (5 BL/s): smooth motion, no noise."""
+    t = np.arange(n_frames)[:, None] / FPS + np.arange(n_fish)[None, :]
+    return 5.0 * np.stack([np.cos(t), np.sin(t)], axis=-1)
+
+
+def test_noise_sd_recovers_white_noise_on_smooth_motion():
+    clean = _circles()
+    assert observation.noise_sd(clean) < 0.005  # the motion alone reads as (almost) none
+    rng = np.random.default_rng(0)
+    for sd in (0.01, 0.03, 0.1):
+        noisy = clean + rng.normal(0.0, sd, clean.shape)
+        assert observation.noise_sd(noisy) == pytest.approx(sd, rel=0.1)
+
+
+def test_bridged_finds_the_gaps_the_loader_filled():
+    rng = np.random.default_rng(1)
+    pos = _circles(400, 2) + rng.normal(0.0, 0.02, (400, 2, 2))
+    pos[100:104, 0] = np.nan  # short: bridged by fill_gaps
+    pos[200:300, 1] = np.nan  # long: stays missing
+    filled = tracks.fill_gaps(pos, FPS)
+    gaps = observation.bridged(filled)
+    assert np.flatnonzero(gaps[:, 0]).tolist() == [100, 101, 102, 103]
+    assert np.flatnonzero(gaps[:, 1]).tolist() == list(range(200, 300))
+
+
+def test_observe_matches_the_recordings_noise_and_gaps():
+    rng = np.random.default_rng(2)
+    rec = _circles(1000, 2) + rng.normal(0.0, 0.04, (1000, 2, 2))
+    rec[500:503, 0] = np.nan
+    rec[700:800, 1] = np.nan
+    rec = tracks.fill_gaps(rec, FPS)
+    sim = _circles(2000, 4)[:, :, ::-1]  # longer, more fish: the gaps are tiled
+    seen, added = observation.observe(sim, rec, FPS, np.random.default_rng(3))
+    assert added == pytest.approx(0.04, rel=0.15)
+    ok = np.isfinite(seen[..., 0])
+    assert observation.noise_sd(seen) == pytest.approx(observation.noise_sd(rec), rel=0.1)
+    # long gap: fish 1 and 3 (tiled), in both copies of the 1000 frames
+    for k, t0 in ((1, 700), (3, 700), (1, 1700), (3, 1700)):
+        assert not ok[t0:t0 + 100, k].any() and ok[t0 - 1, k] and ok[t0 + 100, k]
+    # short gap: bridged by a straight line, as the loader did
+    line = seen[499:504, 0]
+    np.testing.assert_allclose(np.diff(line, 2, axis=0), 0.0, atol=1e-9)
+    assert ok.mean() == pytest.approx(1 - 0.05, abs=0.01)
+    # a simulation already as noisy as the recording gets no more
+    _, none = observation.observe(rec, rec, FPS, np.random.default_rng(4))
+    assert none == 0.0
+
+
+def test_random_walk_has_the_recordings_speeds_and_stays_in_the_arena():
+    rng = np.random.default_rng(5)
+    arena = 10.0 * np.stack([np.cos(np.linspace(0, 2 * np.pi, 40, endpoint=False)),
+                             np.sin(np.linspace(0, 2 * np.pi, 40, endpoint=False))], -1)
+    speed = rng.gamma(2.0, 1.5, (1500, 4))  # a skewed speed distribution, BL/s
+    heading = np.cumsum(rng.normal(0.0, 0.1, (1500, 4)), axis=0)
+    step = speed[..., None] / FPS * np.stack([np.cos(heading), np.sin(heading)], -1)
+    rec = np.cumsum(step, axis=0) * 0.05  # kept small: inside the arena
+    w = walk.random_walk(rec, FPS, arena, 6, 2000, np.random.default_rng(6))
+    assert w.shape == (2000, 6, 2)
+    assert np.all(walk.inside(w.reshape(-1, 2), arena * 1.02))
+    rk = analysis.topview_kinematics(rec, FPS)["speed"]
+    wk = analysis.topview_kinematics(w, FPS)["speed"]
+    for q in (10, 50, 90):
+        assert np.nanpercentile(wk, q) == pytest.approx(np.nanpercentile(rk, q), rel=0.15)
+    again = walk.random_walk(rec, FPS, arena, 6, 2000, np.random.default_rng(6))
+    np.testing.assert_array_equal(w, again)
+
+
+def test_inside_of_a_square():
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    pts = np.array([[1.0, 1.0], [3.0, 1.0], [-0.5, 0.5], [1.9, 0.1]])
+    assert walk.inside(pts, square).tolist() == [True, False, False, True]
