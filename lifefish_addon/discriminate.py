@@ -264,7 +264,7 @@ def _pm(d: dict[str, float]) -> str:
 
 
 def _features_cell(result: dict[str, Any]) -> str:
-    return "; ".join(f"{t['feature']} (AUC {t['auc']:.2f}: {t['median_a']:.3g} real, "
+    return "; ".join(f"{t['feature']} ({t['auc']:.2f}: {t['median_a']:.3g} against "
                      f"{t['median_b']:.3g})" for t in result["top_features"])
 
 
@@ -272,7 +272,8 @@ def table_markdown(result: dict[str, Any]) -> str:
     """The blind-test table: one row per comparison, raw and observed."""
     head = ["", "balanced accuracy, raw", "AUC, raw", "balanced accuracy, observed",
             "AUC, observed",
-            "top features, observed (AUC; median of the recording, of the other)"]
+            "top features, observed (own AUC: median of the recording (1st half) against "
+            "the other's)"]
     lines = [f"Blind test of {result['recording']}, {result['span_s'][0]:.1f}-"
              f"{result['span_s'][1]:.1f} s: {result['window_s']:g} s windows every "
              f"{result['stride_s']:g} s at {result['rate_hz']:g} fps, {result['folds']} folds "
