@@ -34,6 +34,7 @@ INSTALL = ("compare --discriminate needs scikit-learn: pip install scikit-learn 
 FOLDS = 5
 PERMUTATION_REPEATS = 5
 TOP = 3
+WARMUP_S = 5.0
 HALVES_ROW = "real 1st half vs 2nd"
 WALK_ROW = "random walk"
 
@@ -183,13 +184,15 @@ def classify(a: Sample, b: Sample, *, same_fish: bool = False, seed: int = 0,
 
 def simulate_like(rec: Recording, params, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """``params`` simulated as many fish and as long as ``rec``, at its frame rate, in
-    a box the arena's size (``fit.tank_for``, as the fit does); top-view BL and arena."""
+    a box the arena's size (``fit.tank_for``, as the fit does), after WARMUP_S left out
+    (the start from rest); top-view BL and arena."""
     from .core.fit import tank_for
     from .core.simulate import SimConfig, simulate
 
     n = rec.position.shape[1]
     tank = tank_for(rec, params.senses.view_range)
-    cfg = SimConfig(tank=tank, fps=rec.fps, n_frames=rec.position.shape[0], seed=seed)
+    skip = int(round(WARMUP_S * rec.fps))
+    cfg = SimConfig(tank=tank, fps=rec.fps, n_frames=rec.position.shape[0] + skip, seed=seed)
     start = np.random.default_rng(seed).uniform(-0.8, 0.8, (n, 3))
     start *= tank.size / 2 - params.fin.body_length
     start[:, 2] = 0.0
@@ -198,7 +201,7 @@ def simulate_like(rec: Recording, params, seed: int) -> tuple[np.ndarray, np.nda
                                               "tank_matrix": res.tank_matrix,
                                               "tank_size": res.tank_size,
                                               "body_length": res.body_length})
-    return pos[..., :2], arena
+    return pos[skip:, :, :2], arena
 
 
 # ------------------------------------------------------------------------ the rows
