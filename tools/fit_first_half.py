@@ -23,6 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("out")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--body-length-m", type=float, default=0.035)
+    ap.add_argument("--rounds", type=int, default=fit.ROUNDS, help="refinement simulations")
     ap.add_argument("--preset", default="sapphire_devil",
                     help="preset the fit starts from (as the shipped zebrafish fit)")
     args = ap.parse_args(argv)
@@ -30,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
     half = rec.duration_s / 2.0
     name = Path(args.out).stem
     result = fit.fit(rec.window(0.0, half), params.load_preset(args.preset), seed=args.seed,
-                     name=name)
+                     rounds=args.rounds, name=name)
     print(fit.table(result))
     params.save_preset(result.params, args.out)
     print(f"wrote {args.out}; judge it on the second half: --span {half:.3f},"
