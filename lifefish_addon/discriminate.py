@@ -320,10 +320,10 @@ def _span(text: str | None, rec: Recording) -> tuple[float, float] | None:
         a, b = (float(v) for v in text.split(","))
     except ValueError:
         raise ValueError(f"--span {text!r}: expected START,STOP in seconds") from None
-    if not (0.0 <= a < b <= rec.duration_s + 1e-9):
+    if not (0.0 <= a < b <= rec.duration_s + 1.0 / rec.fps):  # a frame over: rounding
         raise ValueError(f"--span {text!r}: need 0 <= START < STOP <= "
-                         f"{rec.duration_s:.2f} (the recording's length in seconds)")
-    return a, b
+                         f"{rec.duration_s:.3f} (the recording's length in seconds)")
+    return a, min(b, rec.duration_s)
 
 
 def candidates(args, rec: Recording, part: Recording, default: str) -> list[Candidate]:
