@@ -31,6 +31,13 @@ def test_without_sklearn_compare_discriminate_says_how_to_install(monkeypatch, t
     assert not (tmp_path / "out").exists()
 
 
+def test_blind_test_flags_without_discriminate_are_refused(tmp_path, capsys):
+    code = cli.main(["compare", "a.npz", "b.npz", "--simulate", "p4",
+                     "--out", str(tmp_path / "out")])
+    assert code == 2 and "add --discriminate" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys):
     pytest.importorskip("sklearn")
     code = cli.main(["compare", str(tmp_path / "a.npz"), "--discriminate",
