@@ -49,7 +49,7 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys):
 def test_classifier_tells_different_windows_apart_and_not_alike_ones():
     pytest.importorskip("sklearn")
     rng = np.random.default_rng(0)
-    n, f = 120, len(windows.FEATURES)
+    n, f = 80, len(windows.FEATURES)
     a = rng.normal(0.0, 1.0, (n, f))
     shifted = rng.normal(0.0, 1.0, (n, f))
     shifted[:, 3] += 3.0  # one feature, three sd apart
