@@ -21,6 +21,7 @@ import argparse
 import json
 import math
 import os
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -115,7 +116,9 @@ def feature_auc(y: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def _fill(train: np.ndarray, x: np.ndarray) -> np.ndarray:
     """NaN (an undefined feature) replaced by the training windows' median."""
-    med = np.nanmedian(np.where(np.isfinite(train), train, np.nan), axis=0)
+    with warnings.catch_warnings():  # a feature undefined in every window: 0
+        warnings.simplefilter("ignore", RuntimeWarning)
+        med = np.nanmedian(np.where(np.isfinite(train), train, np.nan), axis=0)
     return np.where(np.isfinite(x), x, np.where(np.isfinite(med), med, 0.0))
 
 
