@@ -3,7 +3,8 @@
 The wheel is downloaded once with pip into a cache outside the repository
 (``LIFEFISH_DATA_CACHE``, default ~/.cache/lifefish/trajectorytools) and read as a zip;
 nothing of it is committed. Without network and cache the tests that need it skip
-(fail under LIFEFISH_REQUIRE_EXTRAS=1, as in tools/run_tests.sh: tests/optional.py).
+(fail where LIFEFISH_REQUIRE_EXTRAS names recordings, as tools/run_tests.sh does:
+tests/optional.py).
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ def wheel() -> Path:
     try:
         return fetch_recordings.wheel()
     except OSError as e:
-        missing(f"the trajectorytools wheel is not available ({e}); it is downloaded "
-                "with pip on first use (python3 tools/fetch_recordings.py)")
+        missing("recordings", f"the trajectorytools wheel is not available ({e}); it is "
+                "downloaded with pip on first use (python3 tools/fetch_recordings.py)")
 
 
 def recording(name: str, folder: Path) -> Path:

@@ -12,8 +12,9 @@
 #   LIFEFISH_LIGHT="4.4.0 4.3.0"        lines that run the light check only (empty: none)
 #   LIFEFISH_VENVS=DIR                   where the .venv-* folders are (default: repo root)
 # Each venv is made on first use (.venv-core, .venv-bpyXYZ: about 1.1 GB and 2 minutes
-# per bpy line). The optional extras (matplotlib, scikit-learn, the recordings) are
-# required here: a test that would skip without one fails (tests/optional.py).
+# per bpy line). The optional extras each venv installs (matplotlib, the recordings, and
+# scikit-learn in the core) are required: a test that would skip without one fails
+# (tests/optional.py). scikit-learn is the command line's, so the bpy venvs skip its tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -29,7 +30,6 @@ else
   BPY_VERSIONS=${LIFEFISH_BPY-"5.0.1 4.5.17 4.2.23"}
   LIGHT_VERSIONS=${LIFEFISH_LIGHT-"4.4.0 4.3.0"}
 fi
-export LIFEFISH_REQUIRE_EXTRAS=1
 VENVS=${LIFEFISH_VENVS:-.}
 T0=$SECONDS
 
@@ -53,10 +53,11 @@ NUMPY_CORE=2.4.6
 NUMPY_BPY=1.26.4
 
 echo "== core (numpy, no bpy)"
-venv "$VENVS/.venv-core" "numpy-$NUMPY_CORE pytest-* hypothesis-* matplotlib-* ruff-*" \
-  "numpy==$NUMPY_CORE" pytest hypothesis matplotlib ruff
+venv "$VENVS/.venv-core" "numpy-$NUMPY_CORE pytest-* hypothesis-* matplotlib-* ruff-* scikit_learn-*" \
+  "numpy==$NUMPY_CORE" pytest hypothesis matplotlib ruff scikit-learn
 "$VENVS/.venv-core/bin/ruff" check .
-"$VENVS/.venv-core/bin/python" -m pytest -q --ignore=tests/blender "${QUICK[@]}" "$@"
+LIFEFISH_REQUIRE_EXTRAS="matplotlib scikit-learn recordings" \
+  "$VENVS/.venv-core/bin/python" -m pytest -q --ignore=tests/blender "${QUICK[@]}" "$@"
 
 for v in $BPY_VERSIONS; do
   echo "== bpy $v: the suite and the light check ($((SECONDS - T0)) s so far)"
@@ -65,7 +66,7 @@ for v in $BPY_VERSIONS; do
     "numpy==$NUMPY_BPY" pytest hypothesis matplotlib
   # The validations (slow) judge the numpy core: the core run makes them once. Each bpy
   # line runs the Blender suite whole and the core's other tests on its numpy 1.
-  "$d/bin/python" -m pytest -q -m "${MARK_BPY}" "$@"
+  LIFEFISH_REQUIRE_EXTRAS="matplotlib recordings" "$d/bin/python" -m pytest -q -m "${MARK_BPY}" "$@"
   [ ${#QUICK[@]} -gt 0 ] || "$d/bin/python" tools/light_check.py
 done
 
