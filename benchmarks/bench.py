@@ -32,6 +32,11 @@ SCHOOL_CASES = [(100, 60, 0.0), (1000, 10, 0.0), (1000, 10, 0.05), (5000, 2, 0.0
 BAKE_CASES = [(10, 60), (100, 10), (100, 60), (100, 300), (1000, 60), (5000, 10)]
 # Issue 11's reef target as a bake: 1000 schooling neon tetras x 60 s, every step sensed.
 BAKE_SCHOOL_CASES = [(1000, 60)]
+# Issue 20's instanced schools (one object, Geometry Nodes instances): (fish, seconds,
+# preset, sensing interval s). Targets: 1000 x 60 s bakes in 15 s and plays at 20 ms a
+# frame; 10,000 schooling fish x 60 s at 50 ms sensing bake in 5 minutes and 8 GB, play
+# at 100 ms a frame, and save in 300 MB.
+INSTANCED_CASES = [(1000, 60, "default", 0.0), (10000, 60, "neon_tetra", 0.05)]
 # Where the 100-fish x 60 s simulation's time goes: the Sapphire devil with the layers
 # beyond the paper switched off one after another (each row also has the ones above off).
 LAYER_CASE = (100, 60)
@@ -223,6 +228,51 @@ def case_bake(n: int, seconds: float, insert_reference: bool,
     return out
 
 
+def case_instanced(n: int, seconds: float, preset: str | None = None,
+                   sense: float = 0.0) -> dict:
+    """Bake n fish as one instanced school; then play the whole clip (frame_set, the
+    evaluated depsgraph) and save the file. The fish are armatures without meshes, so
+    the school draws the add-on's placeholder model."""
+    import os
+    import tempfile
+
+    import bpy
+    import numpy as np
+
+    import lifefish_addon
+    from lifefish_addon.blender import bake
+
+    lifefish_addon.register()
+    scene, fish = _school(n, seconds, preset)
+    scene.lifefish.sense_interval = 1000.0 * sense
+    for o in fish:
+        o.lifefish.bake_as = "INSTANCE"
+    t0 = time.perf_counter()
+    result = bake.bake(scene, fish)
+    bake_s = time.perf_counter() - t0
+    school = bpy.data.objects[result.schools[0]]
+    frames = range(scene.frame_start, scene.frame_end + 1)
+    per = []
+    for f in frames:
+        t = time.perf_counter()
+        scene.frame_set(f)
+        bpy.context.evaluated_depsgraph_get()
+        per.append(time.perf_counter() - t)
+    dg = bpy.context.evaluated_depsgraph_get()
+    drawn = sum(1 for i in dg.object_instances if i.is_instance and i.parent is not None
+                and i.parent.name == school.name)
+    with tempfile.TemporaryDirectory() as d:
+        path = os.path.join(d, "reef.blend")
+        bpy.ops.wm.save_as_mainfile(filepath=path)
+        size = os.path.getsize(path)
+    return {"case": "instanced", "preset": preset or "default", "sense": sense, "fish": n,
+            "seconds": seconds, "frames": len(frames), "schools": len(result.schools),
+            "instances": drawn, "bake_s": bake_s,
+            "playback_ms": 1000 * float(np.mean(per)),
+            "playback_max_ms": 1000 * float(np.max(per)),
+            "file_mb": size / 2 ** 20, "peak_mb": _peak_mb()}
+
+
 def _run_case(args: list[str]) -> dict:
     proc = subprocess.run([sys.executable, __file__, "--case", *args], capture_output=True,
                           text=True)
@@ -271,6 +321,15 @@ def markdown(rows: list[dict]) -> str:
                          f"{r['write_s']:.2f} | {r['total_s']:.2f} | {r['rebake_s']:.2f} | "
                          f"{r['raw_foreach_set_s']:.2f} | {r['bake_over_raw']:.2f} | "
                          f"{r['beyond_raw']:.2f} | {ki} {r['peak_mb']:.0f} |")
+    inst = [r for r in rows if r.get("case") == "instanced" and "error" not in r]
+    if inst:
+        lines += ["", "| instanced school | fish | seconds | sensing (ms) | bake (s) | "
+                  "playback (ms/frame, mean) | worst frame (ms) | saved .blend (MB) | "
+                  "peak MB |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        lines += [f"| {r['preset'].replace('_', ' ')} | {r['fish']} | {r['seconds']:g} | "
+                  f"{1000 * r['sense']:g} | {r['bake_s']:.2f} | {r['playback_ms']:.1f} | "
+                  f"{r['playback_max_ms']:.1f} | {r['file_mb']:.0f} | {r['peak_mb']:.0f} |"
+                  for r in inst]
     for r in rows:
         if r.get("case") == "layers" and "error" not in r:
             lines += ["", f"| simulation, {r['fish']} Sapphire devils x {r['seconds']:g} s, "
@@ -303,6 +362,9 @@ def main() -> int:
             r = case_layers(n, secs)
         elif kind == "bake-school":
             r = case_bake(n, secs, False, "neon_tetra")
+        elif kind == "instanced":
+            preset = None if args.case[3] == "default" else args.case[3]
+            r = case_instanced(n, secs, preset, float(args.case[4]))
         else:
             r = case_bake(n, secs, n <= 100 and secs <= 60)
         print(json.dumps(r))
@@ -325,6 +387,9 @@ def main() -> int:
             for n, s in cases:
                 rows.append(_run_case([kind, str(n), str(s)]))
                 print(json.dumps(rows[-1]), flush=True)
+        for n, s, preset, sense in INSTANCED_CASES:
+            rows.append(_run_case(["instanced", str(n), str(s), preset, str(sense)]))
+            print(json.dumps(rows[-1]), flush=True)
     table = markdown(rows)
     print(table)
     if args.markdown:

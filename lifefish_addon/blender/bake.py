@@ -11,6 +11,7 @@ in a row; ``BakeJob`` runs them for the modal operator, the simulation in a thre
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import threading
 import time
@@ -20,6 +21,7 @@ import numpy as np
 
 from ..core import mapping
 from ..core.params import ParamError
+from . import instances
 from .errors import BakeError
 from .fish import (
     FIN_WORDS,
@@ -93,6 +95,8 @@ class Plan:
     dt: float = 1.0 / 60.0  # the simulation step (s)
     sense_interval: float = 0.05  # s between two looks of the senses
     interpolation: str = "BEZIER"  # of the baked keys
+    instanced: tuple = ()  # indices of the jobs baked as instances (instances.py)
+    poses: int = 12  # posed copies of each instanced school's model
 
 
 def plan(scene, objects) -> Plan:
@@ -203,7 +207,10 @@ def plan(scene, objects) -> Plan:
     return Plan(scene, jobs, frames, fps, us, tank, food, warnings, obstacles=grid,
                 predator=pred, goal=goal_pts, sdf_spacing=spacing, seed=int(st.seed),
                 dt=1.0 / st.sim_rate, sense_interval=st.sense_interval / 1000.0,
-                interpolation=st.key_interpolation)
+                interpolation=st.key_interpolation,
+                instanced=tuple(i for i, j in enumerate(jobs)
+                                if j.obj.lifefish.bake_as == "INSTANCE"),
+                poses=int(st.instance_poses))
 
 
 # --- simulating and mapping ----------------------------------------------------------
@@ -268,7 +275,10 @@ def map_channels(plan: Plan, res) -> list[dict]:
     jobs = plan.jobs
     out: list = [None] * len(jobs)
     groups: dict = {}
+    skip = set(plan.instanced)  # drawn by instances.py: no channels
     for i, j in enumerate(jobs):
+        if i in skip:
+            continue
         if j.parent_space is None and np.allclose(j.delta_quaternion, [1, 0, 0, 0]):
             groups.setdefault((j.forward, j.up), []).append(i)
         else:
@@ -292,17 +302,28 @@ class BakeResult:
     warnings: list
     seconds: float
     contained: list
+    instanced: int = 0
+    schools: list = field(default_factory=list)  # names of the school objects made
 
     def message(self) -> str:
         n = len(self.fish)
-        return (f"Baked {n} fish, frames {self.frames[0]}-{self.frames[1]} "
+        crowd = (f" ({self.instanced} as instances in {len(self.schools)} school "
+                 f"object{'s' if len(self.schools) != 1 else ''})" if self.instanced else "")
+        return (f"Baked {n} fish{crowd}, frames {self.frames[0]}-{self.frames[1]} "
                 f"in {self.seconds:.1f} s")
 
 
 HELD_WARN_S = 0.25  # a fish held off the glass this long in total is worth a warning
 
 
-def _result(p: Plan, res, warnings, t0) -> BakeResult:
+def keyed_part(p: Plan, chans: list) -> tuple[Plan, list]:
+    """The plan and channels of the keyed fish only (what ``Writer`` writes)."""
+    skip = set(p.instanced)
+    keep = [i for i in range(len(p.jobs)) if i not in skip]
+    return dataclasses.replace(p, jobs=[p.jobs[i] for i in keep]), [chans[i] for i in keep]
+
+
+def _result(p: Plan, res, warnings, t0, schools=()) -> BakeResult:
     contained = [int(c) for c in res.contained_count]
     warnings = warnings + p.warnings
     held = np.asarray(contained) * p.dt  # seconds each fish spent held by the hard limits
@@ -312,7 +333,8 @@ def _result(p: Plan, res, warnings, t0) -> BakeResult:
                         f"obstacle for {held[worst]:.1f} s ({np.count_nonzero(held)} fish "
                         "touched): a larger View Range (Senses) avoids this")
     return BakeResult([j.obj.name for j in p.jobs], (int(p.frames[0]), int(p.frames[-1])),
-                      warnings, time.perf_counter() - t0, contained)
+                      warnings, time.perf_counter() - t0, contained,
+                      instanced=len(p.instanced), schools=[o.name for o in schools])
 
 
 # Cost model of a bake, fitted to benchmarks/bench.py on the reference machine (only the
@@ -359,8 +381,21 @@ def bake(scene, objects=None, *, progress=None) -> BakeResult:
     res = simulate_plan(p, sim_progress)
     chans = map_channels(p, res)
     done = plan_share + sim_share
-    write(p, chans, None if progress is None else (lambda f: progress(done + (1 - done) * f)))
-    return _result(p, res, warnings, t0)
+    made = []
+    kp, kc = keyed_part(p, chans)
+    w = Writer(kp, kc)
+    try:
+        while not w.finished:
+            f = w.step(0.1 if progress is not None else None)
+            if progress is not None and progress(done + (1 - done) * f) is False:
+                from ..core.simulate import SimCancelled
+                raise SimCancelled("bake cancelled while writing keys")
+        made = instances.write(p, res, p.instanced) if p.instanced else []
+    except BaseException:
+        w.rollback()
+        raise
+    w.commit()
+    return _result(p, res, warnings, t0, made)
 
 
 class BakeJob:
@@ -441,9 +476,12 @@ class BakeJob:
             return self.state
         try:
             if self._writer is None:
-                self._writer = Writer(self.plan, self._chans)
+                self._writer = Writer(*keyed_part(self.plan, self._chans))
                 self.state = "writing"
             f = self._writer.step(budget)
+            made = []
+            if self._writer.finished and self.plan.instanced:
+                made = instances.write(self.plan, self._res, self.plan.instanced)
         except BaseException as e:
             self._writer.rollback()
             self.error, self.state = e, "failed"
@@ -452,7 +490,7 @@ class BakeJob:
         self.fraction = done + (1 - done) * f
         if self._writer.finished:
             self._writer.commit()
-            self.result = _result(self.plan, self._res, self.warnings, self.t0)
+            self.result = _result(self.plan, self._res, self.warnings, self.t0, made)
             self.state = "done"
         return self.state
 

@@ -14,7 +14,7 @@ from bpy.types import Operator
 from mathutils import Matrix
 
 from ..core.params import ParamError
-from . import bake, presets
+from . import bake, instances, presets
 from .props import set_params
 
 
@@ -175,6 +175,7 @@ class LIFEFISH_OT_clear_bake(_SceneOperator, Operator):
     def execute(self, context):
         pool = context.selected_objects if self.selected_only else context.scene.objects
         cleared = bake.clear([o for o in pool if o.lifefish.baked])
+        cleared += instances.clear(list(pool))  # instanced schools: the objects and copies
         if not cleared:
             self.report({"WARNING"}, "Nothing to clear: no baked fish"
                         + (" selected" if self.selected_only else ""))

@@ -174,6 +174,15 @@ class LIFEFISH_PG_fish(PropertyGroup):
     fin_axis: EnumProperty(name="Fin Axis", items=FIN_AXIS_ITEMS, default="AUTO",
                            description="The fin bone's rotation axis for the side-to-side "
                                        "swing")
+    bake_as: EnumProperty(
+        name="Bake As", default="KEYS",
+        items=(("KEYS", "Keyed Object", "Key this fish's own transform and bones (a hero "
+                "fish: editable, one object per fish)"),
+               ("INSTANCE", "Instance", "Draw this fish as an instance of its model in "
+                "one school object per model (a crowd: thousands play back live and "
+                "render without the add-on)")),
+        description="What the bake writes for this fish; keyed and instanced fish of "
+                    "one bake come out of one simulation")
     # Bookkeeping of the last bake, so that clear removes exactly what bake wrote.
     baked: BoolProperty(name="Baked", default=False, options={"HIDDEN"})
     baked_range: IntVectorProperty(name="Baked Frames", size=2, default=(0, 0),
@@ -247,6 +256,10 @@ class LIFEFISH_PG_scene(PropertyGroup):
                ("LINEAR", "Linear", "Straight lines between the baked frames (slightly "
                 "slower to bake)")),
         description="Interpolation of the baked keys between frames")
+    instance_poses: IntProperty(
+        name="Tail Poses", default=12, min=2, max=64,
+        description="Instanced schools: how many copies of the model, bent at evenly "
+                    "spaced tail phases, each instance picks from (more: a smoother beat)")
     school_count: IntProperty(name="Count", default=12, min=1, max=500,
                               description="How many fish Add School creates")
 

@@ -57,6 +57,7 @@ class LIFEFISH_PT_scene(_Sidebar, Panel):
         col.label(text=f"Step 1/{st.sim_rate} s = {1000 / st.sim_rate:.3g} ms")
         col.prop(st, "sense_interval", text="Sensing Interval (ms)")
         col.prop(st, "key_interpolation")
+        col.prop(st, "instance_poses")
         row = layout.row(align=True)
         row.scale_y = 1.4
         row.operator("lifefish.bake", text="Bake School", icon="REC")
@@ -120,6 +121,7 @@ class LIFEFISH_PT_fish(_Sidebar, Panel):
         col.use_property_split = True
         col.use_property_decorate = False
         col.prop(lf, "seed")
+        col.prop(lf, "bake_as")
         col.prop(lf, "forward_axis")
         col.prop(lf, "up_axis")
         if obj.type == "ARMATURE":

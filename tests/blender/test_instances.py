@@ -1,0 +1,229 @@
+"""Instanced schools (blender/instances.py): they animate as simulated, beat out of
+step, play and render without the add-on, and survive a USD round trip."""
+
+import importlib
+import math
+
+import addon_utils
+import numpy as np
+import pytest
+
+bpy = pytest.importorskip("bpy")
+
+import scenes  # noqa: E402
+from blender_env import ADDON, enable_addon  # noqa: E402
+
+N_FISH = 6
+
+
+def school_scene(lf, n=N_FISH, frames=24, bake_as="INSTANCE", length=0.065):
+    """A tank and ``n`` linked-duplicate armature fish (Add School), all ``bake_as``."""
+    scenes.short_range(end=frames)
+    scenes.tank()
+    tmpl = scenes.armature_fish("Fish", location=(0, 0, 0.2), length=length)
+    bpy.context.view_layer.objects.active = tmpl
+    tmpl.select_set(True)
+    assert bpy.ops.lifefish.add_school(count=n - 1) == {"FINISHED"}
+    fish = sorted((o for o in bpy.data.objects if o.lifefish.enabled), key=lambda o: o.name)
+    for o in fish:
+        o.lifefish.bake_as = bake_as
+    return fish
+
+
+def simulated(lf, fish):
+    """The bake's own simulation of these fish (deterministic): (plan, result)."""
+    p = lf.bake.plan(bpy.context.scene, fish)
+    return p, lf.bake.simulate_plan(p)
+
+
+def school_objects():
+    inst = importlib.import_module(ADDON + ".blender.instances")
+    return inst.schools(bpy.data.objects)
+
+
+def instances_at(frame, school_name, subframe=0.0):
+    """{fish index: (matrix (4, 4), pose object name)} of a school's instances."""
+    bpy.context.scene.frame_set(frame, subframe=subframe)
+    dg = bpy.context.evaluated_depsgraph_get()
+    out = {}
+    for inst in dg.object_instances:
+        if inst.is_instance and inst.parent is not None and inst.parent.name == school_name:
+            out[inst.persistent_id[0]] = (np.array(inst.matrix_world), inst.object.name)
+    return out
+
+
+@pytest.fixture
+def baked(lf):
+    fish = school_scene(lf)
+    p, res = simulated(lf, fish)
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    (school,) = school_objects()
+    return fish, p, res, school
+
+
+def test_instances_animate_as_simulated(lf, baked):
+    fish, p, res, school = baked
+    assert all(o.hide_render and o.hide_viewport for o in fish)
+    assert not any(o.animation_data for o in fish)  # no keys: the school draws them
+    seen = []
+    for f in (1, 12, 24):
+        got = instances_at(f, school.name)
+        assert sorted(got) == list(range(N_FISH))
+        pos = np.array([got[i][0][:3, 3] for i in range(N_FISH)])
+        assert np.abs(pos - res.position[f - 1]).max() < 1e-4
+        for i in range(N_FISH):
+            m = got[i][0][:3, :3]
+            size = np.linalg.norm(m, axis=0)
+            assert np.allclose(size, res.body_length[i] / p.jobs[i].params.fin.body_length,
+                               rtol=1e-4)
+            rot = lf.mapping.quat_to_matrix(res.quaternion[f - 1, i])
+            assert np.abs(m / size - rot).max() < 1e-4
+        seen.append(pos)
+    assert np.abs(seen[0] - seen[2]).max() > 0.01  # they swim
+
+
+def test_sub_frames_blend_the_frames_either_side(lf, baked):
+    _fish, _p, res, school = baked
+    got = instances_at(5, school.name, subframe=0.25)
+    pos = np.array([got[i][0][:3, 3] for i in range(N_FISH)])
+    want = 0.75 * res.position[4] + 0.25 * res.position[5]
+    assert np.abs(pos - want).max() < 1e-4
+
+
+def test_tails_beat_out_of_step(lf, baked):
+    fish, p, res, school = baked
+    crowd = importlib.import_module(ADDON + ".core.crowd")
+    k = bpy.context.scene.lifefish.instance_poses
+    for f in (3, 17):
+        got = instances_at(f, school.name)
+        names = [got[i][1] for i in range(N_FISH)]
+        want = crowd.pose_index(np.unwrap(res.fin_phase, axis=0)[f - 1], k)
+        assert names == [f"{school.name} Pose {j:02d}" for j in want]
+        assert len(set(names)) > 1  # not in step
+    poses = [o for o in bpy.data.objects if o.name.startswith(f"{school.name} Pose ")]
+    assert len(poses) == k
+    tails = [min(o.data.vertices, key=lambda v: v.co.x).co.y for o in poses]
+    assert np.ptp(tails) > 0.002  # the copies are bent: the tail swings
+
+
+def test_plays_without_the_addon(lf, baked, tmp_path):
+    _fish, _p, _res, school = baked
+    name = school.name
+    before = {f: instances_at(f, name) for f in (2, 20)}
+    path = tmp_path / "school.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    addon_utils.disable(ADDON, default_set=True)
+    try:
+        assert not hasattr(bpy.types.Object, "lifefish")
+        bpy.ops.wm.open_mainfile(filepath=str(path))
+        for f, want in before.items():
+            got = instances_at(f, name)
+            assert sorted(got) == sorted(want)
+            for i in want:
+                assert np.abs(got[i][0] - want[i][0]).max() < 1e-6
+                assert got[i][1] == want[i][1]
+    finally:
+        enable_addon()
+
+
+def _render(path):
+    scene = bpy.context.scene
+    scene.render.filepath = str(path)
+    bpy.ops.render.render(write_still=True)
+    img = bpy.data.images.load(str(path))
+    try:
+        return np.array(img.pixels[:]).reshape(img.size[1], img.size[0], img.channels)
+    finally:
+        bpy.data.images.remove(img)
+
+
+def test_renders_the_same_without_the_addon(lf, tmp_path):
+    fish = school_scene(lf, length=0.15)
+    scene = bpy.context.scene
+    scene.lifefish.tank.hide_render = True
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    sun = scenes.link(bpy.data.objects.new("Sun", bpy.data.lights.new("Sun", "SUN")))
+    sun.data.energy = 4.0
+    cam = scenes.link(bpy.data.objects.new("Camera", bpy.data.cameras.new("Camera")))
+    cam.location, cam.rotation_euler = (0.0, -1.1, 0.25), (math.radians(88), 0, 0)
+    scene.camera = cam
+    r = scene.render
+    r.engine = "CYCLES"
+    scene.cycles.samples, scene.cycles.device = 1, "CPU"
+    r.resolution_x = r.resolution_y = 32
+    r.resolution_percentage = 100
+    scene.frame_set(10)
+    blend = tmp_path / "render.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(blend))
+    with_addon = _render(tmp_path / "with.png")
+    (school,) = school_objects()
+    school.hide_render = True
+    empty = _render(tmp_path / "empty.png")
+    assert np.abs(with_addon - empty).max() > 0.05  # the school is in the picture
+    assert all(o.hide_render for o in fish)  # ... drawn by the school alone
+    addon_utils.disable(ADDON, default_set=True)
+    try:
+        bpy.ops.wm.open_mainfile(filepath=str(blend))
+        without = _render(tmp_path / "without.png")
+    finally:
+        enable_addon()
+    assert np.abs(with_addon - without).max() < 1e-6
+
+
+def test_usd_round_trip(lf, baked, tmp_path):
+    _fish, _p, res, school = baked
+    bpy.context.scene.frame_set(7)
+    want = res.position[6]
+    path = tmp_path / "school.usdc"
+    assert bpy.ops.wm.usd_export(filepath=str(path)) == {"FINISHED"}
+    bpy.ops.wm.read_factory_settings(use_empty=True)
+    assert bpy.ops.wm.usd_import(filepath=str(path)) == {"FINISHED"}
+    bpy.context.view_layer.update()
+    dg = bpy.context.evaluated_depsgraph_get()
+    pos = [np.array(i.matrix_world.translation) for i in dg.object_instances
+           if i.object.type == "MESH" and " Pose " in i.object.name]
+    assert len(pos) == N_FISH, [i.object.name for i in dg.object_instances]
+    got = np.array(pos)
+    d = np.linalg.norm(got[:, None] - want[None], axis=-1)
+    assert np.sort(d.min(axis=0)).max() < 1e-3  # every fish is there, within 1 mm
+
+
+def test_clear_removes_the_school_and_shows_the_fish(lf, baked):
+    fish, _p, _res, school = baked
+    name = school.name
+    assert bpy.ops.lifefish.clear_bake() == {"FINISHED"}
+    assert name not in bpy.data.objects and not school_objects()
+    assert not [c for c in bpy.data.collections if c.name.startswith(name)]
+    assert not [t for t in bpy.data.node_groups if t.name.startswith(name)]
+    assert not any(o.hide_render or o.hide_viewport for o in fish)
+
+
+def test_rebake_replaces_the_school(lf, baked):
+    fish, _p, _res, school = baked
+    name = school.name
+    bpy.context.scene.lifefish.seed = 5
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    (again,) = school_objects()
+    assert again.name == name
+    assert len([o for o in bpy.data.objects if " Pose " in o.name]) == \
+        bpy.context.scene.lifefish.instance_poses
+    assert bpy.ops.lifefish.clear_bake() == {"FINISHED"}
+    assert not any(o.hide_render or o.hide_viewport for o in fish)
+
+
+def test_mixed_school_heroes_keyed_crowd_instanced(lf):
+    fish = school_scene(lf)
+    heroes = fish[:2]
+    for o in heroes:
+        o.lifefish.bake_as = "KEYS"
+    _p, res = simulated(lf, fish)
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    (school,) = school_objects()
+    got = instances_at(9, school.name)
+    assert sorted(got) == list(range(N_FISH - 2))
+    crowd_pos = np.array([got[i][0][:3, 3] for i in range(N_FISH - 2)])
+    assert np.abs(crowd_pos - res.position[8, 2:]).max() < 1e-4
+    hero_pos = scenes.locations(heroes)  # keyed: one simulation with the crowd in it
+    assert np.abs(hero_pos - res.position[:, :2]).max() < 1e-4
+    assert all(not o.hide_render for o in heroes)
+    assert all(o.hide_render for o in fish[2:])
