@@ -344,7 +344,7 @@ class SchoolWriter:
                            crowd.fish_random(seeds, p.seed))
         me = bpy.data.meshes.new(f"{name} Cache")
         obj = bpy.data.objects.new(name, me)
-        record = {"fish": [p.jobs[i].obj.name for i in idx],
+        record = {"name": name, "fish": [p.jobs[i].obj.name for i in idx],
                   "frames": [int(p.frames[0]), int(p.frames[-1])], "hidden": {}}
         self.made.append((obj, record))  # removed by rollback from here on
         poses = posed_copies(name, model, p.poses, amplitude)
@@ -379,15 +379,33 @@ class SchoolWriter:
                     rec["hidden"][d.name] = before.get(d.name, _hide_state(d))
                     d.hide_render = d.hide_viewport = True
             obj[RECORD] = json.dumps(rec)
+        hidden = {d for _, r in self.made for d in r["hidden"]}
         for o in old:
-            _remove(o, restore=[n for n in _record(o).get("hidden", {})
-                                if n not in {d for _, r in self.made for d in r["hidden"]}])
+            _remove(o, restore=[n for n in _record(o).get("hidden", {}) if n not in hidden])
+        for obj, rec in self.made:  # the replaced schools' names are free now
+            _rename(obj, rec)
         self.made = []
 
     def rollback(self) -> None:
         for obj, _rec in reversed(self.made):
             _remove(obj, restore=())
         self.made = []
+
+
+def _rename(obj, rec: dict) -> None:
+    """Give a school and what its bake made their intended names (a re-bake builds the
+    new school beside the old one, so Blender numbered them)."""
+    name = rec["name"]
+    tree = bpy.data.node_groups.get(rec["tree"])
+    poses = bpy.data.collections.get(rec["poses"])
+    obj.name = name
+    obj.data.name = f"{name} Cache"
+    tree.name = f"{name} Nodes"
+    for k, o in enumerate(sorted(poses.objects, key=lambda o: o.name)):
+        o.name = o.data.name = f"{name} Pose {k:02d}"
+    poses.name = f"{name} Poses"
+    rec["tree"], rec["poses"] = tree.name, poses.name
+    obj[RECORD] = json.dumps(rec)
 
 
 def _remove(obj, restore) -> None:

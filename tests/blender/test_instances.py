@@ -4,12 +4,12 @@ step, play and render without the add-on, and survive a USD round trip."""
 import importlib
 import math
 
-import addon_utils
 import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
 
+import addon_utils  # noqa: E402  (after bpy)
 import scenes  # noqa: E402
 from blender_env import ADDON, enable_addon  # noqa: E402
 
@@ -170,18 +170,22 @@ def test_renders_the_same_without_the_addon(lf, tmp_path):
     assert np.abs(with_addon - without).max() < 1e-6
 
 
-def test_usd_round_trip(lf, baked, tmp_path):
+@pytest.mark.parametrize("instancing", [False, True])
+def test_usd_round_trip(lf, baked, tmp_path, instancing):
+    """Default: each instance is written as its own mesh prim; Instancing (5.0: a
+    UsdGeomPointInstancer, imported back as a point cloud instancing the poses)."""
     _fish, _p, res, school = baked
     bpy.context.scene.frame_set(7)
     want = res.position[6]
     path = tmp_path / "school.usdc"
-    assert bpy.ops.wm.usd_export(filepath=str(path)) == {"FINISHED"}
+    assert bpy.ops.wm.usd_export(filepath=str(path), use_instancing=instancing) == \
+        {"FINISHED"}
     bpy.ops.wm.read_factory_settings(use_empty=True)
     assert bpy.ops.wm.usd_import(filepath=str(path)) == {"FINISHED"}
     bpy.context.view_layer.update()
     dg = bpy.context.evaluated_depsgraph_get()
     pos = [np.array(i.matrix_world.translation) for i in dg.object_instances
-           if i.object.type == "MESH" and " Pose " in i.object.name]
+           if i.object.type == "MESH" and "_Pose_" in i.object.name]  # names sanitised
     assert len(pos) == N_FISH, [i.object.name for i in dg.object_instances]
     got = np.array(pos)
     d = np.linalg.norm(got[:, None] - want[None], axis=-1)
