@@ -240,17 +240,21 @@ def case_instanced(n: int, seconds: float, preset: str | None = None,
     import numpy as np
 
     import lifefish_addon
-    from lifefish_addon.blender import bake
+    from lifefish_addon.blender import bake, instances
 
     lifefish_addon.register()
     scene, fish = _school(n, seconds, preset)
     scene.lifefish.sense_interval = 1000.0 * sense
     for o in fish:
         o.lifefish.bake_as = "INSTANCE"
-    t0 = time.perf_counter()
-    result = bake.bake(scene, fish)
-    bake_s = time.perf_counter() - t0
-    school = bpy.data.objects[result.schools[0]]
+    t0, c0 = time.perf_counter(), time.process_time()
+    p = bake.plan(scene, fish)
+    t1 = time.perf_counter()
+    res = bake.simulate_plan(p)
+    t2 = time.perf_counter()
+    made = instances.write(p, res, p.instanced)
+    t3, c3 = time.perf_counter(), time.process_time()
+    school = made[0]
     frames = range(scene.frame_start, scene.frame_end + 1)
     per = []
     for f in frames:
@@ -266,8 +270,9 @@ def case_instanced(n: int, seconds: float, preset: str | None = None,
         bpy.ops.wm.save_as_mainfile(filepath=path)
         size = os.path.getsize(path)
     return {"case": "instanced", "preset": preset or "default", "sense": sense, "fish": n,
-            "seconds": seconds, "frames": len(frames), "schools": len(result.schools),
-            "instances": drawn, "bake_s": bake_s,
+            "seconds": seconds, "frames": len(frames), "schools": len(made),
+            "instances": drawn, "bake_s": t3 - t0, "bake_cpu_s": c3 - c0, "plan_s": t1 - t0,
+            "simulate_s": t2 - t1, "write_s": t3 - t2,
             "playback_ms": 1000 * float(np.mean(per)),
             "playback_max_ms": 1000 * float(np.max(per)),
             "file_mb": size / 2 ** 20, "peak_mb": _peak_mb()}
@@ -324,10 +329,12 @@ def markdown(rows: list[dict]) -> str:
     inst = [r for r in rows if r.get("case") == "instanced" and "error" not in r]
     if inst:
         lines += ["", "| instanced school | fish | seconds | sensing (ms) | bake (s) | "
-                  "playback (ms/frame, mean) | worst frame (ms) | saved .blend (MB) | "
-                  "peak MB |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "simulate (s) | write (s) | bake CPU (s) | playback (ms/frame, mean) | "
+                  "worst frame (ms) | saved .blend (MB) | peak MB |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         lines += [f"| {r['preset'].replace('_', ' ')} | {r['fish']} | {r['seconds']:g} | "
-                  f"{1000 * r['sense']:g} | {r['bake_s']:.2f} | {r['playback_ms']:.1f} | "
+                  f"{1000 * r['sense']:g} | {r['bake_s']:.2f} | {r['simulate_s']:.2f} | "
+                  f"{r['write_s']:.2f} | {r['bake_cpu_s']:.2f} | {r['playback_ms']:.1f} | "
                   f"{r['playback_max_ms']:.1f} | {r['file_mb']:.0f} | {r['peak_mb']:.0f} |"
                   for r in inst]
     for r in rows:

@@ -100,3 +100,36 @@ def test_bend_moves_the_tail_not_the_head():
     whole = crowd.bend(v, 1.0, 0.1)
     part = crowd.bend(v[5:], 1.0, 0.1, extent=(-0.5, 0.5))
     assert np.allclose(part, whole[5:])
+
+
+def _min_distance(p):
+    d = np.linalg.norm(p[:, None] - p[None], axis=-1)
+    d[np.diag_indices(len(p))] = np.inf
+    return d.min()
+
+
+def test_fill_spots_count_no_overlap_inside_the_box():
+    rng = np.random.default_rng(1)
+    half = np.array([0.45, 0.225, 0.225])
+    p = crowd.fill_spots(half, 0.05, rng, count=600)
+    assert p.shape == (600, 3)
+    assert _min_distance(p) >= 0.05 - 1e-9
+    assert np.all(np.abs(p) <= half - 0.025 + 1e-9)
+    with pytest.raises(ValueError, match="only .* fish fit"):
+        crowd.fill_spots(half, 0.05, rng, count=100_000)
+
+
+def test_fill_spots_density_volume_and_taken():
+    rng = np.random.default_rng(2)
+    half = np.array([0.5, 0.5, 0.5])
+    p = crowd.fill_spots(half, 0.02, rng, density_cell=0.05)  # 8000 per m^3
+    assert len(p) == 20 ** 3 and _min_distance(p[:2000]) >= 0.02 - 1e-9
+    ball = crowd.fill_spots(half, 0.02, rng, density_cell=0.05,
+                            inside=lambda x: np.linalg.norm(x, axis=1) < 0.4)
+    assert np.all(np.linalg.norm(ball, axis=1) < 0.4)
+    assert abs(len(ball) / (4 / 3 * math.pi * 0.4 ** 3) - 8000) < 0.1 * 8000
+    taken = np.array([[0.0, 0.0, 0.0], [0.3, -0.2, 0.1]])
+    q = crowd.fill_spots(half, 0.05, rng, count=500, taken=taken)
+    assert np.linalg.norm(q[:, None] - taken[None], axis=-1).min() >= 0.05
+    with pytest.raises(ValueError, match="lower the density"):
+        crowd.fill_spots(half, 0.1, rng, density_cell=0.05)

@@ -31,12 +31,31 @@ TAIL_SWING = 0.25  # the tail tip's swing, in model lengths per unit sin(max fin
 
 # --- the model and its posed copies --------------------------------------------------
 
-def _parts(fish) -> list:
+def family() -> dict:
+    """Parent name -> child objects, built once (``children_recursive`` walks every
+    object of the file per call: quadratic for a school)."""
+    out: dict = {}
+    for o in bpy.data.objects:
+        if o.parent is not None:
+            out.setdefault(o.parent.name, []).append(o)
+    return out
+
+
+def descendants(obj, kids: dict) -> list:
+    out, todo = [], list(kids.get(obj.name, ()))
+    while todo:
+        o = todo.pop()
+        out.append(o)
+        todo += kids.get(o.name, ())
+    return out
+
+
+def _parts(fish, kids: dict | None = None) -> list:
     """The meshes that draw a fish: itself, or an armature's mesh children."""
     if fish.type == "MESH":
         return [fish]
-    return sorted((c for c in fish.children_recursive if c.type == "MESH"),
-                  key=lambda c: c.name)
+    return sorted((c for c in descendants(fish, family() if kids is None else kids)
+                   if c.type == "MESH"), key=lambda c: c.name)
 
 
 def _placeholder(length: float):
@@ -264,19 +283,20 @@ def school_tree(name: str, count: int, frames: int, frame_start: float, fps: flo
 
 # --- writing and clearing schools ----------------------------------------------------
 
-def _group_key(obj):
+def _group_key(obj, kids: dict):
     """Fish drawn by the same model share a school (linked duplicates: Add School)."""
     if obj.type == "EMPTY":
         return ("EMPTY",)
-    parts = tuple(sorted(p.data.name for p in _parts(obj) if p is not obj))
+    parts = tuple(sorted(p.data.name for p in _parts(obj, kids) if p is not obj))
     return (obj.type, obj.data.name, parts)
 
 
 def groups(jobs, indices) -> list[list[int]]:
     """The instanced fish (job indices) by model, each group in job order."""
     out: dict = {}
+    kids = family()
     for i in indices:
-        out.setdefault(_group_key(jobs[i].obj), []).append(i)
+        out.setdefault(_group_key(jobs[i].obj, kids), []).append(i)
     return list(out.values())
 
 
@@ -284,9 +304,9 @@ def _hide_state(obj) -> list:
     return [bool(obj.hide_render), bool(obj.hide_viewport)]
 
 
-def _drawn(fish) -> list:
+def _drawn(fish, kids: dict) -> list:
     """The fish and its children: what the school replaces on screen."""
-    return [fish, *fish.children_recursive]
+    return [fish, *descendants(fish, kids)]
 
 
 def schools(objects) -> list:
@@ -372,10 +392,12 @@ class SchoolWriter:
         before = {}
         for o in old:
             before.update(_record(o).get("hidden", {}))
+        kids = family()
+        by_name = {j.obj.name: j.obj for j in self.plan.jobs}
         for obj, rec in self.made:
             for name in rec["fish"]:
-                fish = bpy.data.objects.get(name)
-                for d in _drawn(fish) if fish is not None else ():
+                fish = by_name.get(name)
+                for d in _drawn(fish, kids) if fish is not None else ():
                     rec["hidden"][d.name] = before.get(d.name, _hide_state(d))
                     d.hide_render = d.hide_viewport = True
             obj[RECORD] = json.dumps(rec)

@@ -184,6 +184,12 @@ class LIFEFISH_OT_clear_bake(_SceneOperator, Operator):
         return {"FINISHED"}
 
 
+def _mesh_search(self, context, edit_text):
+    """Mesh object names, for the Add School volume field."""
+    return [o.name for o in bpy.data.objects
+            if o.type == "MESH" and edit_text.lower() in o.name.lower()]
+
+
 class LIFEFISH_OT_add_school(Operator):
     """Add fish as linked duplicates of the active fish, inside the tank, not overlapping"""
 
@@ -191,8 +197,15 @@ class LIFEFISH_OT_add_school(Operator):
     bl_label = "Add School"
     bl_options = {"REGISTER", "UNDO"}
 
-    count: IntProperty(name="Count", default=12, min=1, max=500,
-                       description="How many fish to add")
+    count: IntProperty(name="Count", default=12, min=1, soft_max=5000,
+                       description="How many fish to add (Density 0)")
+    density: FloatProperty(name="Density (fish/m³)", default=0.0, min=0.0,
+                           soft_max=20000.0,
+                           description="Fill the tank (or the volume) with this many fish "
+                                       "per cubic metre instead of adding Count; 0: Count")
+    volume: StringProperty(name="Volume", default="", search=_mesh_search,
+                           description="A closed mesh the fish are placed inside (within "
+                                       "the tank); empty: the whole tank")
 
     @classmethod
     def poll(cls, context):
@@ -240,32 +253,58 @@ class LIFEFISH_OT_add_school(Operator):
         return {"FINISHED"}
 
     def _spots(self, scene, tmpl, tank, us, body_length):
-        """Non-overlapping (world position, yaw) inside the tank, in Blender units."""
+        """Non-overlapping (world position, yaw) inside the tank (and the volume), in
+        Blender units: ``core.crowd.fill_spots`` on the tank's own axes."""
+        from ..core.crowd import fill_spots
+
         size = max(body_length / us, max(tmpl.dimensions) if tmpl.type != "ARMATURE"
                    else _hierarchy_size(tmpl))
         spacing = 1.2 * size
-        half = tank.size / (2 * us) - spacing / 2
-        if np.any(half <= 0):
-            raise bake.BakeError(f"The tank is too small for '{tmpl.name}' "
-                                 f"({size:.3g} units long): make the tank bigger or the "
-                                 "fish smaller")
         rng = np.random.default_rng(scene.lifefish.seed)
-        rot, centre = tank.matrix[:3, :3], tank.matrix[:3, 3] / us
-        taken = [np.array(o.matrix_world.translation) for o in scene.objects
-                 if o.lifefish.enabled and o != tmpl]
-        out = []
-        for _ in range(self.count):
-            for _try in range(500):
-                p = centre + rot @ rng.uniform(-half, half)
-                if all(np.linalg.norm(p - q) >= spacing for q in taken):
-                    break
-            else:
-                raise bake.BakeError(f"Could not place {self.count} fish in the tank "
-                                     "without overlapping: add fewer fish or enlarge the "
-                                     "tank")
-            taken.append(p)
-            out.append((p, float(rng.uniform(-math.pi, math.pi))))
+        m = tank.matrix.copy()
+        m[:3, 3] /= us  # tank space (metres about its centre) -> world, Blender units
+        taken = np.array([np.array(o.matrix_world.translation) for o in scene.objects
+                          if o.lifefish.enabled and o != tmpl]).reshape(-1, 3)
+        inv = np.linalg.inv(m)
+        taken_local = (taken - m[:3, 3]) @ inv[:3, :3].T if len(taken) else None
+        inside = None
+        if self.volume:
+            vol = bpy.data.objects.get(self.volume)
+            if vol is None or vol.type != "MESH":
+                raise bake.BakeError(f"Volume '{self.volume}' is not a mesh object: "
+                                     "choose a closed mesh (or clear Volume)")
+            inside = _inside_mesh(vol, m)
+        try:
+            local = fill_spots(tank.size / (2 * us), spacing, rng, count=self.count,
+                               density_cell=(self.density ** (-1 / 3) / us
+                                             if self.density > 0 else 0.0),
+                               inside=inside, taken=taken_local)
+        except ValueError as e:
+            raise bake.BakeError(f"Add School ('{tmpl.name}', {size:.3g} units long): "
+                                 f"{e}") from None
+        world = local @ m[:3, :3].T + m[:3, 3]
+        return list(zip(world, rng.uniform(-math.pi, math.pi, len(world)).tolist()))
+
+
+def _inside_mesh(vol, tank_matrix):
+    """points (tank space) -> inside the closed mesh ``vol``: the nearest surface
+    point's normal faces away from the point."""
+    from mathutils import Vector
+    from mathutils.bvhtree import BVHTree
+
+    dg = bpy.context.evaluated_depsgraph_get()
+    bvh = BVHTree.FromObject(vol, dg, deform=True)
+    to_obj = np.linalg.inv(np.array(vol.matrix_world)) @ tank_matrix
+
+    def inside(points):
+        pts = points @ to_obj[:3, :3].T + to_obj[:3, 3]
+        out = np.zeros(len(pts), bool)
+        for k, p in enumerate(pts):
+            loc, normal, _i, _d = bvh.find_nearest(Vector(p))
+            out[k] = loc is not None and (loc - Vector(p)).dot(normal) > 0
         return out
+
+    return inside
 
 
 def _hierarchy_size(obj) -> float:

@@ -260,7 +260,7 @@ class LIFEFISH_PG_scene(PropertyGroup):
         name="Tail Poses", default=12, min=2, max=64,
         description="Instanced schools: how many copies of the model, bent at evenly "
                     "spaced tail phases, each instance picks from (more: a smoother beat)")
-    school_count: IntProperty(name="Count", default=12, min=1, max=500,
+    school_count: IntProperty(name="Count", default=12, min=1, soft_max=5000,
                               description="How many fish Add School creates")
 
 

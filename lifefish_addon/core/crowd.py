@@ -126,3 +126,47 @@ def bend(vertices: np.ndarray, phase: float, amplitude: float, wavelength: float
     u = (x - lo) / (hi - lo) if hi > lo else np.ones_like(x)
     v[:, 1] += amplitude * (1 - u) ** 2 * np.sin(phase + 2 * math.pi * u / wavelength)
     return v
+
+
+def fill_spots(half: np.ndarray, spacing: float, rng: np.random.Generator,
+               count: int = 0, density_cell: float = 0.0, inside=None,
+               taken: np.ndarray | None = None) -> np.ndarray:
+    """Spots at least ``spacing`` apart in the box ``|x| <= half`` (local coordinates).
+
+    One spot per cell of a grid, jittered within its cell so that neighbours stay
+    ``spacing`` apart and every spot is ``spacing / 2`` inside the box. The cell is
+    ``density_cell`` (one fish per cell: a stated density) when given, else ``spacing``
+    and ``count`` cells are drawn at random. ``inside(points) -> bool mask`` keeps the
+    spots in a volume; cells next to a ``taken`` point are skipped. Vectorised: a
+    reef's thousands in one call. Raises ValueError naming what does not fit.
+    """
+    half = np.asarray(half, float)
+    cell = float(density_cell) if density_cell > 0 else float(spacing)
+    if cell < spacing:
+        raise ValueError(f"the density asks for one fish every {cell:.3g} units but the "
+                         f"fish need {spacing:.3g}: lower the density")
+    n = np.floor(2 * half / cell + 1e-9).astype(np.int64)
+    if np.any(n < 1):
+        raise ValueError("the volume is too small for one fish: make it bigger or the "
+                         "fish smaller")
+    grid = np.stack(np.meshgrid(*[np.arange(k) for k in n], indexing="ij"), -1).reshape(-1, 3)
+    keep = np.ones(len(grid), bool)
+    if taken is not None and len(taken):
+        near = np.floor(np.asarray(taken, float) / cell + n / 2).astype(np.int64)
+        blocked = np.zeros(tuple(n + 2), bool)  # padded: a taken point beside the box
+        for d in np.ndindex(3, 3, 3):
+            c = near + np.array(d)  # the cell itself and its neighbours (padded index)
+            ok = np.all((c >= 0) & (c < n + 2), axis=1)
+            blocked[tuple(c[ok].T)] = True
+        keep &= ~blocked[tuple((grid + 1).T)]
+    pts = (grid - (n - 1) / 2) * cell
+    pts = pts + rng.uniform(-1.0, 1.0, pts.shape) * (cell - spacing) / 2
+    if inside is not None:
+        keep &= np.asarray(inside(pts), bool)
+    pts = pts[keep]
+    if density_cell > 0:
+        return pts
+    if count > len(pts):
+        raise ValueError(f"only {len(pts)} fish fit without overlapping (asked for "
+                         f"{count}): add fewer fish or enlarge the volume")
+    return pts[np.sort(rng.choice(len(pts), size=count, replace=False))]

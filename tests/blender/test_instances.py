@@ -231,3 +231,42 @@ def test_mixed_school_heroes_keyed_crowd_instanced(lf):
     assert np.abs(hero_pos - res.position[:, :2]).max() < 1e-4
     assert all(not o.hide_render for o in heroes)
     assert all(o.hide_render for o in fish[2:])
+
+
+def _fish_positions():
+    return np.array([np.array(o.matrix_world.translation) for o in bpy.data.objects
+                     if o.lifefish.enabled])
+
+
+def test_add_school_fills_thousands_without_a_cap(lf):
+    scenes.tank(half=(1.0, 0.5, 0.5), location=(0, 0, 0.5))
+    tmpl = scenes.armature_fish("Fish", location=(0, 0, 0.5), length=0.03)
+    scenes.load_preset(lf, tmpl, "neon_tetra")
+    bpy.context.view_layer.objects.active = tmpl
+    assert bpy.ops.lifefish.add_school(count=3000) == {"FINISHED"}
+    pos = _fish_positions()
+    assert len(pos) == 3001
+    new = pos[[o.name != "Fish" for o in bpy.data.objects if o.lifefish.enabled]]
+    assert np.all(np.abs(new - [0, 0, 0.5]) <= [1.0, 0.5, 0.5])
+    grid = np.floor(new / 0.036).astype(int)  # spacing 1.2 x 3 cm: one per cell at most
+    assert len(np.unique(grid, axis=0)) > 0.3 * len(new)
+    d = np.linalg.norm(new[:400, None] - new[None, :], axis=-1)
+    d[np.arange(400), np.arange(400)] = np.inf
+    assert d.min() >= 1.2 * 0.03 - 1e-6  # no two overlap
+
+
+def test_add_school_at_a_density_inside_a_volume(lf):
+    scenes.tank(half=(0.45, 0.225, 0.225), location=(0, 0, 0.225))
+    ball = scenes.sphere("Reef", location=(0.1, 0, 0.225), radius=0.2, collection="Reefs")
+    tmpl = scenes.armature_fish("Fish", location=(-0.4, 0, 0.225), length=0.02)
+    scenes.load_preset(lf, tmpl, "neon_tetra")
+    bpy.context.view_layer.objects.active = tmpl
+    assert bpy.ops.lifefish.add_school(density=8000.0, volume=ball.name) == {"FINISHED"}
+    new = _fish_positions()[1:]
+    r = np.linalg.norm(new - [0.1, 0, 0.225], axis=1)
+    assert r.max() < 0.2
+    inside = 4 / 3 * math.pi * 0.2 ** 3  # m^3; 8000 / m^3 in a sphere of 0.0335 m^3
+    assert abs(len(new) / inside - 8000) < 0.15 * 8000
+    with pytest.raises(RuntimeError, match="lower the density"):  # too dense: refused
+        bpy.ops.lifefish.add_school(density=1e6)
+    assert len(_fish_positions()) == len(new) + 1  # ... and nothing added
