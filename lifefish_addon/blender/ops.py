@@ -254,17 +254,29 @@ class LIFEFISH_OT_add_school(Operator):
 
     def _spots(self, scene, tmpl, tank, us, body_length):
         """Non-overlapping (world position, yaw) inside the tank (and the volume), in
-        Blender units: ``core.crowd.fill_spots`` on the tank's own axes."""
+        Blender units. A few hundred by Count: drawn one by one as before (the same
+        seed places them where it always did); more, a density, a volume, or a tank
+        too full for that: ``core.crowd.fill_spots`` on the tank's own axes."""
         from ..core.crowd import fill_spots
 
         size = max(body_length / us, max(tmpl.dimensions) if tmpl.type != "ARMATURE"
                    else _hierarchy_size(tmpl))
         spacing = 1.2 * size
-        rng = np.random.default_rng(scene.lifefish.seed)
         m = tank.matrix.copy()
         m[:3, 3] /= us  # tank space (metres about its centre) -> world, Blender units
         taken = np.array([np.array(o.matrix_world.translation) for o in scene.objects
                           if o.lifefish.enabled and o != tmpl]).reshape(-1, 3)
+        if self.density <= 0 and not self.volume and self.count <= SCATTER_MAX:
+            half = tank.size / (2 * us) - spacing / 2
+            if np.any(half <= 0):
+                raise bake.BakeError(f"The tank is too small for '{tmpl.name}' "
+                                     f"({size:.3g} units long): make the tank bigger or "
+                                     "the fish smaller")
+            out = _scatter(np.random.default_rng(scene.lifefish.seed), m, half, spacing,
+                           list(taken), self.count)
+            if out is not None:
+                return out
+        rng = np.random.default_rng(scene.lifefish.seed)
         inv = np.linalg.inv(m)
         taken_local = (taken - m[:3, 3]) @ inv[:3, :3].T if len(taken) else None
         inside = None
@@ -284,6 +296,25 @@ class LIFEFISH_OT_add_school(Operator):
                                  f"{e}") from None
         world = local @ m[:3, :3].T + m[:3, 3]
         return list(zip(world, rng.uniform(-math.pi, math.pi, len(world)).tolist()))
+
+
+SCATTER_MAX = 500  # Add School draws up to this many one by one (the placement of old)
+
+
+def _scatter(rng, m, half, spacing, taken, count):
+    """``count`` spots drawn one by one (500 tries each), or None when the tank is too
+    full for that."""
+    out = []
+    for _ in range(count):
+        for _try in range(500):
+            p = m[:3, 3] + m[:3, :3] @ rng.uniform(-half, half)
+            if all(np.linalg.norm(p - q) >= spacing for q in taken):
+                break
+        else:
+            return None
+        taken.append(p)
+        out.append((p, float(rng.uniform(-math.pi, math.pi))))
+    return out
 
 
 def _inside_mesh(vol, tank_matrix):
