@@ -15,8 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .mapping import quat_to_matrix
-
 MAX_POINTS = 2 ** 24  # a float32 index (Geometry Nodes' float math) is exact below this
 
 
@@ -38,10 +36,10 @@ class PoseCache:
 def quat_to_euler(q: np.ndarray) -> np.ndarray:
     """XYZ Euler angles (..., 3) of unit quaternions (..., 4) (w, x, y, z), with
     ``R = Rz(e[2]) @ Ry(e[1]) @ Rx(e[0])``; pitch near +-90 degrees is a gimbal lock."""
-    m = quat_to_matrix(q)
-    a = np.arctan2(m[..., 2, 1], m[..., 2, 2])
-    b = np.arcsin(np.clip(-m[..., 2, 0], -1.0, 1.0))
-    c = np.arctan2(m[..., 1, 0], m[..., 0, 0])
+    w, x, y, z = (q[..., k] for k in range(4))  # five entries of the matrix, no more
+    a = np.arctan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+    b = np.arcsin(np.clip(-2 * (x * z - w * y), -1.0, 1.0))
+    c = np.arctan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))
     return np.stack([a, b, c], axis=-1)
 
 
