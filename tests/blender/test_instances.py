@@ -16,11 +16,13 @@ from blender_env import ADDON, enable_addon  # noqa: E402
 N_FISH = 6
 
 
-def school_scene(lf, n=N_FISH, frames=24, bake_as="INSTANCE", length=0.065):
+def school_scene(lf, n=N_FISH, frames=24, bake_as="INSTANCE", length=0.065, preset=None):
     """A tank and ``n`` linked-duplicate armature fish (Add School), all ``bake_as``."""
     scenes.short_range(end=frames)
     scenes.tank()
     tmpl = scenes.armature_fish("Fish", location=(0, 0, 0.2), length=length)
+    if preset is not None:
+        scenes.load_preset(lf, tmpl, preset)
     bpy.context.view_layer.objects.active = tmpl
     tmpl.select_set(True)
     assert bpy.ops.lifefish.add_school(count=n - 1) == {"FINISHED"}
@@ -216,7 +218,7 @@ def test_rebake_replaces_the_school(lf, baked):
 
 
 def test_mixed_school_heroes_keyed_crowd_instanced(lf):
-    fish = school_scene(lf)
+    fish = school_scene(lf, frames=48, preset="neon_tetra")  # schooling: they see all
     heroes = fish[:2]
     for o in heroes:
         o.lifefish.bake_as = "KEYS"
@@ -231,6 +233,25 @@ def test_mixed_school_heroes_keyed_crowd_instanced(lf):
     assert np.abs(hero_pos - res.position[:, :2]).max() < 1e-4
     assert all(not o.hide_render for o in heroes)
     assert all(o.hide_render for o in fish[2:])
+    for o in fish[2:]:  # without the crowd the heroes swim otherwise: they saw it
+        o.lifefish.enabled = False
+    _p, alone = simulated(lf, heroes)
+    assert np.abs(alone.position - res.position[:, :2]).max() > 1e-3
+
+
+def test_modal_bake_job_writes_the_school(lf):
+    fish = school_scene(lf)
+    fish[0].lifefish.bake_as = "KEYS"
+    job = lf.bake.BakeJob(bpy.context.scene)
+    job.start(threaded=False)
+    while job.update(budget=0.01) not in ("done", "failed", "cancelled"):
+        pass
+    assert job.state == "done", job.error
+    assert job.result.instanced == N_FISH - 1 and len(job.result.schools) == 1
+    assert "as instances in 1 school object" in job.result.message()
+    (school,) = school_objects()
+    assert len(instances_at(4, school.name)) == N_FISH - 1
+    assert fish[0].animation_data is not None
 
 
 def _fish_positions():
