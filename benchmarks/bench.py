@@ -33,10 +33,10 @@ BAKE_CASES = [(10, 60), (100, 10), (100, 60), (100, 300), (1000, 60), (5000, 10)
 # Issue 11's reef target as a bake: 1000 schooling neon tetras x 60 s, every step sensed.
 BAKE_SCHOOL_CASES = [(1000, 60)]
 # Issue 20's instanced schools (one object, Geometry Nodes instances): (fish, seconds,
-# preset, sensing interval s). Targets: 1000 x 60 s bakes in 15 s and plays at 20 ms a
-# frame; 10,000 schooling fish x 60 s at 50 ms sensing bake in 5 minutes and 8 GB, play
-# at 100 ms a frame, and save in 300 MB.
-INSTANCED_CASES = [(1000, 60, "default", 0.0), (10000, 60, "neon_tetra", 0.05)]
+# preset, sensing interval s, cache step). Targets: 1000 x 60 s bakes in 15 s and plays
+# at 20 ms a frame; 10,000 schooling fish x 60 s at 50 ms sensing bake in 5 minutes and
+# 8 GB, play at 100 ms a frame, and save in 300 MB (a cache of every 2nd frame).
+INSTANCED_CASES = [(1000, 60, "default", 0.0, 1), (10000, 60, "neon_tetra", 0.05, 2)]
 # Where the 100-fish x 60 s simulation's time goes: the Sapphire devil with the layers
 # beyond the paper switched off one after another (each row also has the ones above off).
 LAYER_CASE = (100, 60)
@@ -229,7 +229,7 @@ def case_bake(n: int, seconds: float, insert_reference: bool,
 
 
 def case_instanced(n: int, seconds: float, preset: str | None = None,
-                   sense: float = 0.0) -> dict:
+                   sense: float = 0.0, step: int = 1) -> dict:
     """Bake n fish as one instanced school; then play the whole clip (frame_set, the
     evaluated depsgraph) and save the file. The fish are armatures without meshes, so
     the school draws the add-on's placeholder model."""
@@ -245,6 +245,7 @@ def case_instanced(n: int, seconds: float, preset: str | None = None,
     lifefish_addon.register()
     scene, fish = _school(n, seconds, preset)
     scene.lifefish.sense_interval = 1000.0 * sense
+    scene.lifefish.instance_step = step
     for o in fish:
         o.lifefish.bake_as = "INSTANCE"
     t0, c0 = time.perf_counter(), time.process_time()
@@ -269,7 +270,8 @@ def case_instanced(n: int, seconds: float, preset: str | None = None,
         path = os.path.join(d, "reef.blend")
         bpy.ops.wm.save_as_mainfile(filepath=path)
         size = os.path.getsize(path)
-    return {"case": "instanced", "preset": preset or "default", "sense": sense, "fish": n,
+    return {"case": "instanced", "preset": preset or "default", "sense": sense,
+            "cache_step": step, "fish": n,
             "seconds": seconds, "frames": len(frames), "schools": len(made),
             "instances": drawn, "bake_s": t3 - t0, "bake_cpu_s": c3 - c0, "plan_s": t1 - t0,
             "simulate_s": t2 - t1, "write_s": t3 - t2,
@@ -328,12 +330,14 @@ def markdown(rows: list[dict]) -> str:
                          f"{r['beyond_raw']:.2f} | {ki} {r['peak_mb']:.0f} |")
     inst = [r for r in rows if r.get("case") == "instanced" and "error" not in r]
     if inst:
-        lines += ["", "| instanced school | fish | seconds | sensing (ms) | bake (s) | "
+        lines += ["", "| instanced school | fish | seconds | sensing (ms) | cache step | "
+                  "bake (s) | "
                   "simulate (s) | write (s) | bake CPU (s) | playback (ms/frame, mean) | "
                   "worst frame (ms) | saved .blend (MB) | peak MB |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         lines += [f"| {r['preset'].replace('_', ' ')} | {r['fish']} | {r['seconds']:g} | "
-                  f"{1000 * r['sense']:g} | {r['bake_s']:.2f} | {r['simulate_s']:.2f} | "
+                  f"{1000 * r['sense']:g} | {r.get('cache_step', 1)} | {r['bake_s']:.2f} | "
+                  f"{r['simulate_s']:.2f} | "
                   f"{r['write_s']:.2f} | {r['bake_cpu_s']:.2f} | {r['playback_ms']:.1f} | "
                   f"{r['playback_max_ms']:.1f} | {r['file_mb']:.0f} | {r['peak_mb']:.0f} |"
                   for r in inst]
@@ -371,7 +375,7 @@ def main() -> int:
             r = case_bake(n, secs, False, "neon_tetra")
         elif kind == "instanced":
             preset = None if args.case[3] == "default" else args.case[3]
-            r = case_instanced(n, secs, preset, float(args.case[4]))
+            r = case_instanced(n, secs, preset, float(args.case[4]), int(args.case[5]))
         else:
             r = case_bake(n, secs, n <= 100 and secs <= 60)
         print(json.dumps(r))
@@ -394,8 +398,9 @@ def main() -> int:
             for n, s in cases:
                 rows.append(_run_case([kind, str(n), str(s)]))
                 print(json.dumps(rows[-1]), flush=True)
-        for n, s, preset, sense in INSTANCED_CASES:
-            rows.append(_run_case(["instanced", str(n), str(s), preset, str(sense)]))
+        for n, s, preset, sense, step in INSTANCED_CASES:
+            rows.append(_run_case(["instanced", str(n), str(s), preset, str(sense),
+                                   str(step)]))
             print(json.dumps(rows[-1]), flush=True)
     table = markdown(rows)
     print(table)

@@ -133,3 +133,10 @@ def test_fill_spots_density_volume_and_taken():
     assert np.linalg.norm(q[:, None] - taken[None], axis=-1).min() >= 0.05
     with pytest.raises(ValueError, match="lower the density"):
         crowd.fill_spots(half, 0.1, rng, density_cell=0.05)
+
+
+def test_cached_frames_every_step_to_the_end():
+    assert crowd.cached_frames(1441, 1).tolist() == list(range(1441))
+    assert crowd.cached_frames(1441, 2).tolist() == list(range(0, 1441, 2))
+    assert crowd.cached_frames(24, 2).tolist() == [*range(0, 24, 2), 23]
+    assert crowd.cached_frames(1, 3).tolist() == [0]

@@ -97,6 +97,7 @@ class Plan:
     interpolation: str = "BEZIER"  # of the baked keys
     instanced: tuple = ()  # indices of the jobs baked as instances (instances.py)
     poses: int = 12  # posed copies of each instanced school's model
+    cache_step: int = 1  # instanced schools cache every n-th frame
 
 
 def plan(scene, objects) -> Plan:
@@ -210,7 +211,7 @@ def plan(scene, objects) -> Plan:
                 interpolation=st.key_interpolation,
                 instanced=tuple(i for i, j in enumerate(jobs)
                                 if j.obj.lifefish.bake_as == "INSTANCE"),
-                poses=int(st.instance_poses))
+                poses=int(st.instance_poses), cache_step=int(st.instance_step))
 
 
 # --- simulating and mapping ----------------------------------------------------------

@@ -223,9 +223,10 @@ class _Tree:
 
 
 def school_tree(name: str, count: int, frames: int, frame_start: float, fps: float,
-                poses, n_poses: int):
-    """The school's node tree: ``count`` points posed from the cache at the scene frame,
-    each an instance of the posed copy nearest its tail phase."""
+                poses, n_poses: int, step: int = 1):
+    """The school's node tree: ``count`` points posed from the cache (``frames`` poses,
+    one every ``step`` scene frames) at the scene frame, each an instance of the posed
+    copy nearest its tail phase."""
     t = _Tree(name)
     tree = t.tree
     tree.interface.new_socket("Geometry", in_out="INPUT", socket_type="NodeSocketGeometry")
@@ -233,8 +234,9 @@ def school_tree(name: str, count: int, frames: int, frame_start: float, fps: flo
     cache = t.node("NodeGroupInput").outputs[0]
     frame = _available(t.node("GeometryNodeInputSceneTime").outputs, "Frame")
     index = t.node("GeometryNodeInputIndex").outputs[0]
-    f = t.math("MINIMUM", t.math("MAXIMUM", t.math("SUBTRACT", frame, frame_start), 0.0),
-               float(frames - 1))
+    f = t.math("MINIMUM", t.math("MAXIMUM", t.math(
+        "DIVIDE", t.math("SUBTRACT", frame, frame_start), float(step)), 0.0),
+        float(frames - 1))
     f0 = t.math("FLOOR", f)
     f1 = t.math("MINIMUM", t.math("ADD", f0, 1.0), float(frames - 1))
     frac = t.math("SUBTRACT", f, f0)
@@ -273,7 +275,7 @@ def school_tree(name: str, count: int, frames: int, frame_start: float, fps: flo
     t.link(p0, vel, 1)
     vel_s = t.node("ShaderNodeVectorMath", operation="SCALE")
     t.link(vel.outputs[0], vel_s, 0)
-    t.link(None, vel_s, "Scale", float(fps))
+    t.link(None, vel_s, "Scale", float(fps) / step)
     geo = t.store(inst.outputs[0], RANDOM_ATTR, const.outputs["Y"], "FLOAT")
     geo = t.store(geo, "velocity", vel_s.outputs[0], "FLOAT_VECTOR")
     out = t.node("NodeGroupOutput")
@@ -335,7 +337,7 @@ class SchoolWriter:
 
     def build(self) -> None:
         p = self.plan
-        frames = len(p.frames)
+        frames = len(crowd.cached_frames(len(p.frames), p.cache_step))
         for group in groups(p.jobs, self.indices):
             tmpl = p.jobs[group[0]]
             model = model_mesh(tmpl.obj, tmpl, p.unit_scale)
@@ -359,8 +361,9 @@ class SchoolWriter:
         ix = np.array(idx)
         ref = tmpl.params.fin.body_length
         seeds = np.array([p.jobs[i].seed for i in idx])
-        cache = crowd.pack(res.position[:, ix] / p.unit_scale, res.quaternion[:, ix],
-                           res.fin_phase[:, ix], res.body_length[ix] / ref,
+        keep = crowd.cached_frames(len(p.frames), p.cache_step)[:, None]
+        cache = crowd.pack(res.position[keep, ix] / p.unit_scale, res.quaternion[keep, ix],
+                           res.fin_phase[keep, ix], res.body_length[ix] / ref,
                            crowd.fish_random(seeds, p.seed))
         me = bpy.data.meshes.new(f"{name} Cache")
         obj = bpy.data.objects.new(name, me)
@@ -376,7 +379,7 @@ class SchoolWriter:
             "vector", cache.euler.ravel())
         me.attributes.new(PHASE_ATTR, "FLOAT", "POINT").data.foreach_set("value", cache.phase)
         tree = school_tree(f"{name} Nodes", cache.count, cache.frames, float(p.frames[0]),
-                           p.fps, poses, p.poses)
+                           p.fps, poses, p.poses, p.cache_step)
         record["tree"] = tree.name
         obj[RECORD] = json.dumps(record)
         obj.modifiers.new("LifeFish School", "NODES").node_group = tree

@@ -260,6 +260,11 @@ class LIFEFISH_PG_scene(PropertyGroup):
         name="Tail Poses", default=12, min=2, max=64,
         description="Instanced schools: how many copies of the model, bent at evenly "
                     "spaced tail phases, each instance picks from (more: a smoother beat)")
+    instance_step: IntProperty(
+        name="Cache Step", default=1, min=1, max=8,
+        description="Instanced schools: cache every n-th frame's poses and blend "
+                    "between them (2 halves a reef's file and memory, the motion stays "
+                    "smooth; 1: every frame exact)")
     school_count: IntProperty(name="Count", default=12, min=1, soft_max=5000,
                               description="How many fish Add School creates")
 

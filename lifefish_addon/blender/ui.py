@@ -58,6 +58,7 @@ class LIFEFISH_PT_scene(_Sidebar, Panel):
         col.prop(st, "sense_interval", text="Sensing Interval (ms)")
         col.prop(st, "key_interpolation")
         col.prop(st, "instance_poses")
+        col.prop(st, "instance_step")
         row = layout.row(align=True)
         row.scale_y = 1.4
         row.operator("lifefish.bake", text="Bake School", icon="REC")

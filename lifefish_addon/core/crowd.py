@@ -88,6 +88,14 @@ def pack(position: np.ndarray, quaternion: np.ndarray, fin_phase: np.ndarray,
     return PoseCache(n, t, pos.reshape(-1, 3), eul.reshape(-1, 3), ph.reshape(-1))
 
 
+def cached_frames(n_frames: int, step: int) -> np.ndarray:
+    """The frame indices a cache keeps: every ``step``-th, evenly spaced; when the clip's
+    length is not a multiple of ``step`` the last pose is the last frame's, so the final
+    stretch blends toward the clip's end instead of running past it."""
+    n = -(-(n_frames - 1) // step) + 1
+    return np.minimum(np.arange(n) * step, n_frames - 1)
+
+
 def chunks(n_fish: int, n_frames: int, limit: int = MAX_POINTS) -> list[range]:
     """Fish index ranges small enough for one cache each (``(T + 1) * n <= limit``)."""
     per = max(1, limit // (n_frames + 1))

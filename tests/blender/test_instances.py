@@ -92,6 +92,23 @@ def test_sub_frames_blend_the_frames_either_side(lf, baked):
     assert np.abs(pos - want).max() < 1e-4
 
 
+def test_cache_step_keeps_every_other_frame(lf):
+    fish = school_scene(lf, frames=25)
+    bpy.context.scene.lifefish.instance_step = 2
+    _p, res = simulated(lf, fish)
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    (school,) = school_objects()
+    assert len(school.data.vertices) == (12 + 1 + 1) * N_FISH  # 13 poses + constants
+    for f in (1, 9, 25):  # cached: exact
+        got = instances_at(f, school.name)
+        pos = np.array([got[i][0][:3, 3] for i in range(N_FISH)])
+        assert np.abs(pos - res.position[f - 1]).max() < 1e-4
+    got = instances_at(10, school.name)  # between two cached frames: their blend
+    pos = np.array([got[i][0][:3, 3] for i in range(N_FISH)])
+    assert np.abs(pos - (res.position[8] + res.position[10]) / 2).max() < 1e-4
+    assert np.abs(pos - res.position[9]).max() < 2e-3  # ... close to the true pose
+
+
 def test_tails_beat_out_of_step(lf, baked):
     fish, p, res, school = baked
     crowd = importlib.import_module(ADDON + ".core.crowd")
