@@ -397,13 +397,15 @@ class SchoolWriter:
             before.update(_record(o).get("hidden", {}))
         kids = family()
         by_name = {j.obj.name: j.obj for j in self.plan.jobs}
+        hide = {}
         for obj, rec in self.made:
             for name in rec["fish"]:
                 fish = by_name.get(name)
                 for d in _drawn(fish, kids) if fish is not None else ():
                     rec["hidden"][d.name] = before.get(d.name, _hide_state(d))
-                    d.hide_render = d.hide_viewport = True
+                    hide[d.name] = (True, True)
             obj[RECORD] = json.dumps(rec)
+        set_hidden(hide)
         hidden = {d for _, r in self.made for d in r["hidden"]}
         for o in old:
             _remove(o, restore=[n for n in _record(o).get("hidden", {}) if n not in hidden])
@@ -415,6 +417,29 @@ class SchoolWriter:
         for obj, _rec in reversed(self.made):
             _remove(obj, restore=())
         self.made = []
+
+
+def set_hidden(states: dict) -> None:
+    """Object name -> (hide_render, hide_viewport), for thousands at once: one
+    ``foreach_set`` over the file's objects (setting them one by one rebuilds the
+    dependency graph each time: quadratic), then one plain set so that Blender sees
+    the change."""
+    if not states:
+        return
+    objs = bpy.data.objects
+    names = [o.name for o in objs]
+    for prop, k in (("hide_render", 0), ("hide_viewport", 1)):
+        flags = np.zeros(len(objs), bool)
+        objs.foreach_get(prop, flags)
+        for i, n in enumerate(names):
+            if n in states:
+                flags[i] = states[n][k]
+        objs.foreach_set(prop, flags)
+    last = objs.get(next(iter(states)))
+    if last is not None:  # a real set tags the relations and redraws
+        value = last.hide_viewport
+        last.hide_viewport = not value
+        last.hide_viewport = value
 
 
 def _rename(obj, rec: dict) -> None:
@@ -436,10 +461,7 @@ def _rename(obj, rec: dict) -> None:
 def _remove(obj, restore) -> None:
     """Delete a school object and what its bake made; un-hide the ``restore`` objects."""
     rec = _record(obj)
-    for name in restore:
-        o = bpy.data.objects.get(name)
-        if o is not None:
-            o.hide_render, o.hide_viewport = rec["hidden"][name]
+    set_hidden({name: rec["hidden"][name] for name in restore})
     me = obj.data
     tree = bpy.data.node_groups.get(rec.get("tree", ""))
     poses = bpy.data.collections.get(rec.get("poses", ""))
