@@ -156,7 +156,8 @@ def _render(path):
         bpy.data.images.remove(img)
 
 
-def test_renders_the_same_without_the_addon(lf, tmp_path):
+@pytest.mark.parametrize("engine", ["CYCLES", "EEVEE"])
+def test_renders_the_same_without_the_addon(lf, tmp_path, engine):
     fish = school_scene(lf, length=0.15)
     scene = bpy.context.scene
     scene.lifefish.tank.hide_render = True
@@ -167,8 +168,12 @@ def test_renders_the_same_without_the_addon(lf, tmp_path):
     cam.location, cam.rotation_euler = (0.0, -1.1, 0.25), (math.radians(88), 0, 0)
     scene.camera = cam
     r = scene.render
-    r.engine = "CYCLES"
-    scene.cycles.samples, scene.cycles.device = 1, "CPU"
+    if engine == "CYCLES":
+        r.engine = "CYCLES"
+        scene.cycles.samples, scene.cycles.device = 1, "CPU"
+    else:  # BLENDER_EEVEE_NEXT in 4.2-4.5, BLENDER_EEVEE from 5.0
+        r.engine = "BLENDER_EEVEE_NEXT" if bpy.app.version < (5, 0, 0) else "BLENDER_EEVEE"
+        scene.eevee.taa_render_samples = 1
     r.resolution_x = r.resolution_y = 32
     r.resolution_percentage = 100
     scene.frame_set(10)
