@@ -14,7 +14,7 @@ from bpy.types import Operator
 from mathutils import Matrix
 
 from ..core.params import ParamError
-from . import bake, presets
+from . import bake, instances, presets
 from .props import set_params
 
 
@@ -175,12 +175,19 @@ class LIFEFISH_OT_clear_bake(_SceneOperator, Operator):
     def execute(self, context):
         pool = context.selected_objects if self.selected_only else context.scene.objects
         cleared = bake.clear([o for o in pool if o.lifefish.baked])
+        cleared += instances.clear(list(pool))  # instanced schools: the objects and copies
         if not cleared:
             self.report({"WARNING"}, "Nothing to clear: no baked fish"
                         + (" selected" if self.selected_only else ""))
             return {"CANCELLED"}
         self.report({"INFO"}, f"Cleared the bake of {len(cleared)} fish")
         return {"FINISHED"}
+
+
+def _mesh_search(self, context, edit_text):
+    """Mesh object names, for the Add School volume field."""
+    return [o.name for o in bpy.data.objects
+            if o.type == "MESH" and edit_text.lower() in o.name.lower()]
 
 
 class LIFEFISH_OT_add_school(Operator):
@@ -190,8 +197,15 @@ class LIFEFISH_OT_add_school(Operator):
     bl_label = "Add School"
     bl_options = {"REGISTER", "UNDO"}
 
-    count: IntProperty(name="Count", default=12, min=1, max=500,
-                       description="How many fish to add")
+    count: IntProperty(name="Count", default=12, min=1, soft_max=5000,
+                       description="How many fish to add (Density 0)")
+    density: FloatProperty(name="Density (fish/m³)", default=0.0, min=0.0,
+                           soft_max=20000.0,
+                           description="Fill the tank (or the volume) with this many fish "
+                                       "per cubic metre instead of adding Count; 0: Count")
+    volume: StringProperty(name="Volume", default="", search=_mesh_search,
+                           description="A closed mesh the fish are placed inside (within "
+                                       "the tank); empty: the whole tank")
 
     @classmethod
     def poll(cls, context):
@@ -241,32 +255,89 @@ class LIFEFISH_OT_add_school(Operator):
         return {"FINISHED"}
 
     def _spots(self, scene, tmpl, tank, us, body_length):
-        """Non-overlapping (world position, yaw) inside the tank, in Blender units."""
+        """Non-overlapping (world position, yaw) inside the tank (and the volume), in
+        Blender units. A few hundred by Count: drawn one by one as before (the same
+        seed places them where it always did); more, a density, a volume, or a tank
+        too full for that: ``core.crowd.fill_spots`` on the tank's own axes."""
+        from ..core.crowd import fill_spots
+
         size = max(body_length / us, max(tmpl.dimensions) if tmpl.type != "ARMATURE"
                    else _hierarchy_size(tmpl))
         spacing = 1.2 * size
-        half = tank.size / (2 * us) - spacing / 2
-        if np.any(half <= 0):
-            raise bake.BakeError(f"The tank is too small for '{tmpl.name}' "
-                                 f"({size:.3g} units long): make the tank bigger or the "
-                                 "fish smaller")
+        m = tank.matrix.copy()
+        m[:3, 3] /= us  # tank space (metres about its centre) -> world, Blender units
+        taken = np.array([np.array(o.matrix_world.translation) for o in scene.objects
+                          if o.lifefish.enabled and o != tmpl]).reshape(-1, 3)
+        if self.density <= 0 and not self.volume and self.count <= SCATTER_MAX:
+            half = tank.size / (2 * us) - spacing / 2
+            if np.any(half <= 0):
+                raise bake.BakeError(f"The tank is too small for '{tmpl.name}' "
+                                     f"({size:.3g} units long): make the tank bigger or "
+                                     "the fish smaller")
+            out = _scatter(np.random.default_rng(scene.lifefish.seed), m, half, spacing,
+                           list(taken), self.count)
+            if out is not None:
+                return out
         rng = np.random.default_rng(scene.lifefish.seed)
-        rot, centre = tank.matrix[:3, :3], tank.matrix[:3, 3] / us
-        taken = [np.array(o.matrix_world.translation) for o in scene.objects
-                 if o.lifefish.enabled and o != tmpl]
-        out = []
-        for _ in range(self.count):
-            for _try in range(500):
-                p = centre + rot @ rng.uniform(-half, half)
-                if all(np.linalg.norm(p - q) >= spacing for q in taken):
-                    break
-            else:
-                raise bake.BakeError(f"Could not place {self.count} fish in the tank "
-                                     "without overlapping: add fewer fish or enlarge the "
-                                     "tank")
-            taken.append(p)
-            out.append((p, float(rng.uniform(-math.pi, math.pi))))
+        inv = np.linalg.inv(m)
+        taken_local = (taken - m[:3, 3]) @ inv[:3, :3].T if len(taken) else None
+        inside = None
+        if self.volume:
+            vol = bpy.data.objects.get(self.volume)
+            if vol is None or vol.type != "MESH":
+                raise bake.BakeError(f"Volume '{self.volume}' is not a mesh object: "
+                                     "choose a closed mesh (or clear Volume)")
+            inside = _inside_mesh(vol, m)
+        try:
+            local = fill_spots(tank.size / (2 * us), spacing, rng, count=self.count,
+                               density_cell=(self.density ** (-1 / 3) / us
+                                             if self.density > 0 else 0.0),
+                               inside=inside, taken=taken_local)
+        except ValueError as e:
+            raise bake.BakeError(f"Add School ('{tmpl.name}', {size:.3g} units long): "
+                                 f"{e}") from None
+        world = local @ m[:3, :3].T + m[:3, 3]
+        return list(zip(world, rng.uniform(-math.pi, math.pi, len(world)).tolist()))
+
+
+SCATTER_MAX = 500  # Add School draws up to this many one by one (the placement of old)
+
+
+def _scatter(rng, m, half, spacing, taken, count):
+    """``count`` spots drawn one by one (500 tries each), or None when the tank is too
+    full for that."""
+    out = []
+    for _ in range(count):
+        for _try in range(500):
+            p = m[:3, 3] + m[:3, :3] @ rng.uniform(-half, half)
+            if all(np.linalg.norm(p - q) >= spacing for q in taken):
+                break
+        else:
+            return None
+        taken.append(p)
+        out.append((p, float(rng.uniform(-math.pi, math.pi))))
+    return out
+
+
+def _inside_mesh(vol, tank_matrix):
+    """points (tank space) -> inside the closed mesh ``vol``: the nearest surface
+    point's normal faces away from the point."""
+    from mathutils import Vector
+    from mathutils.bvhtree import BVHTree
+
+    dg = bpy.context.evaluated_depsgraph_get()
+    bvh = BVHTree.FromObject(vol, dg, deform=True)
+    to_obj = np.linalg.inv(np.array(vol.matrix_world)) @ tank_matrix
+
+    def inside(points):
+        pts = points @ to_obj[:3, :3].T + to_obj[:3, 3]
+        out = np.zeros(len(pts), bool)
+        for k, p in enumerate(pts):
+            loc, normal, _i, _d = bvh.find_nearest(Vector(p))
+            out[k] = loc is not None and (loc - Vector(p)).dot(normal) > 0
         return out
+
+    return inside
 
 
 def _sizes(scene, tmpl, variety: float, count: int) -> np.ndarray:
