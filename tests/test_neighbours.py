@@ -6,7 +6,7 @@ import pytest
 from lifefish_addon.core import behaviours
 from lifefish_addon.core.neighbours import close_pairs, k_nearest
 from lifefish_addon.core.params import load_preset
-from lifefish_addon.core.simulate import _stack
+from lifefish_addon.core.traits import per_fish
 
 
 def brute_pairs(p, r):
@@ -65,7 +65,7 @@ def test_social_direction_blocks_give_the_same_answer(monkeypatch):
 def _school_params(n):
     fp = load_preset("neon_tetra")
     from lifefish_addon.core import rng
-    P = _stack([fp] * n, rng.fish_keys(0, np.arange(n)))
+    P = per_fish([fp] * n, rng.fish_keys(0, np.arange(n)))
     cos_half = np.cos(np.radians(P["fov"]) / 2)
     return P, cos_half, P["fov"] >= 360
 

@@ -105,12 +105,12 @@ def test_function_level_and_type_checking_imports_count(tmp_path):
     assert circles(graph) == [["pkg.a", "pkg.b"]]
 
 
-def test_no_core_function_over_80_lines():
+def test_no_function_in_the_package_over_80_lines():
     long = []
-    for path in sorted((PACKAGE / "core").glob("*.py")):
+    for path in sorted(PACKAGE.rglob("*.py")):
         for node in ast.walk(ast.parse(path.read_text(), str(path))):
             if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
                 lines = node.end_lineno - node.lineno + 1
                 if lines > MAX_LINES:
                     long.append(f"{path.name}:{node.lineno} {node.name} ({lines} lines)")
-    assert not long, f"functions over {MAX_LINES} lines in core/: " + ", ".join(long)
+    assert not long, f"functions over {MAX_LINES} lines: " + ", ".join(long)

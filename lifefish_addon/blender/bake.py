@@ -21,6 +21,7 @@ import numpy as np
 
 from ..core import mapping, rig
 from ..core.params import ParamError
+from ..core.simulate import Food, SimCancelled, SimConfig, simulate
 from . import instances
 from .errors import BakeError
 from .fish import (
@@ -106,13 +107,28 @@ class Plan:
 
 def plan(scene, objects) -> Plan:
     """Check the scene and the fish; resolve everything the simulation needs."""
-    from ..core.simulate import Food
-
     us = unit_scale(scene)
     start, end = frame_range(scene)
     fps = scene_fps(scene)
     tank = tank_of(scene, us)
     frames = np.arange(start, end + 1, dtype=np.float64)
+    jobs, warnings = _plan_fish(scene, objects, us)
+    food, pred, goal_pts = _plan_world(scene, jobs, frames, fps, us)
+    grid, spacing = _plan_obstacles(scene, jobs, tank, us)
+    _check_inside(scene, jobs, tank, us)
+    st = scene.lifefish
+    return Plan(scene, jobs, frames, fps, us, tank, food, warnings, obstacles=grid,
+                predator=pred, goal=goal_pts, sdf_spacing=spacing, seed=int(st.seed),
+                dt=1.0 / st.sim_rate, sense_interval=st.sense_interval / 1000.0,
+                interpolation=st.key_interpolation,
+                instanced=tuple(i for i, j in enumerate(jobs)
+                                if j.obj.lifefish.bake_as == "INSTANCE"),
+                poses=int(st.instance_poses), cache_step=int(st.instance_step))
+
+
+def _plan_fish(scene, objects, us: float) -> tuple[list[FishJob], list[str]]:
+    """Each fish's job (parameters, axes read from its model, fin and body bones) and
+    the warnings about them, one line per clause with the fish it concerns."""
     jobs: list[FishJob] = []
     warnings: list[str] = []
     problems: dict[str, list[str]] = {}  # clause -> the fish it concerns
@@ -130,33 +146,44 @@ def plan(scene, objects) -> Plan:
         for c in clauses:
             if c is not None:
                 problems.setdefault(c, []).append(obj.name)
-        if obj.type != "ARMATURE":
-            mod = next((m for m in getattr(obj, "modifiers", ())
-                        if m.type == "ARMATURE" and m.object is not None), None)
-            hint = (f" it is deformed by armature '{mod.object.name}': make that the fish "
-                    "to swing the fin" if mod else "")
-            warnings.append(f"'{obj.name}' has no armature: baked location and rotation "
-                            f"only, no fin.{hint}")
-        if len(obj.constraints):
-            warnings.append(f"'{obj.name}' has constraints: they act on top of the baked "
-                            "motion")
-        if any(abs(x) > 1e-9 for x in obj.delta_rotation_euler) or any(
-                abs(x - 1) > 1e-9 for x in obj.delta_scale):
-            warnings.append(f"'{obj.name}' has delta transforms: delta location and "
-                            "quaternion are compensated, others are not")
+        warnings += _object_warnings(obj)
         job.delta_location = np.array(obj.delta_location)
         job.delta_quaternion = np.array(obj.delta_rotation_quaternion)
         jobs.append(job)
     warnings[:0] = grouped(problems)
     _size_from_mesh(jobs, int(scene.lifefish.seed))
+    return jobs, warnings
 
-    # One frame sweep for whatever moves on its own: animated parents, food, predator
-    # and goal. Nothing moves: no sweep at all (the plan is then O(fish), not O(frames)).
+
+def _object_warnings(obj) -> list[str]:
+    """What of the object the bake does not drive: no armature, constraints, deltas."""
+    out = []
+    if obj.type != "ARMATURE":
+        mod = next((m for m in getattr(obj, "modifiers", ())
+                    if m.type == "ARMATURE" and m.object is not None), None)
+        hint = (f" it is deformed by armature '{mod.object.name}': make that the fish "
+                "to swing the fin" if mod else "")
+        out.append(f"'{obj.name}' has no armature: baked location and rotation "
+                   f"only, no fin.{hint}")
+    if len(obj.constraints):
+        out.append(f"'{obj.name}' has constraints: they act on top of the baked motion")
+    if any(abs(x) > 1e-9 for x in obj.delta_rotation_euler) or any(
+            abs(x - 1) > 1e-9 for x in obj.delta_scale):
+        out.append(f"'{obj.name}' has delta transforms: delta location and "
+                   "quaternion are compensated, others are not")
+    return out
+
+
+def _plan_world(scene, jobs, frames: np.ndarray, fps: float, us: float):
+    """Food, predator and goal as points in time, and each fish's parent space.
+
+    One frame sweep for whatever moves on its own: animated parents, food, predator
+    and goal. Nothing moves: no sweep at all (the plan is then O(fish), not O(frames)).
+    """
     st = scene.lifefish
     food_objs = []
-    food_coll = st.food
-    if food_coll is not None:
-        food_objs = [o for o in food_coll.all_objects if o.name in scene.objects]
+    if st.food is not None:
+        food_objs = [o for o in st.food.all_objects if o.name in scene.objects]
     predator, goal = st.predator, st.goal
     for role, o in (("Predator", predator), ("Goal", goal)):
         if o is not None and o.name not in scene.objects:
@@ -173,40 +200,56 @@ def plan(scene, objects) -> Plan:
     for k, j in enumerate(moving_parents):
         j.parent_space = sampled[k] @ np.array(j.obj.matrix_parent_inverse)
     tracks = {o.name: sampled[len(moving_parents) + k] for k, o in enumerate(movers)}
-    times = (frames - start) / fps
+    times = (frames - frames[0]) / fps
+    food = _points(food_objs, tracks, times, us) if food_objs else None
+    pred = _points([predator], tracks, times, us) if predator is not None else None
+    goal_pts = None if goal is None else _goal_points(goal, tracks, times, us)
+    return food, pred, goal_pts
 
-    def matrices(o):  # (T, 4, 4) when it moves, else (1, 4, 4)
-        m = tracks.get(o.name)
-        return m if m is not None else np.array(o.matrix_world)[None]
 
-    def points(objs):
-        mats = [matrices(o)[:, :3, 3] for o in objs]
-        if all(len(m) == 1 for m in mats):
-            return Food(np.zeros(1), np.stack(mats, axis=1) * us)
-        return Food(times, np.stack([np.broadcast_to(m, (len(frames), 3)) for m in mats],
-                                    axis=1) * us)
+def _matrices(o, tracks: dict) -> np.ndarray:
+    """The object's world matrices: (T, 4, 4) when it moves, else (1, 4, 4)."""
+    m = tracks.get(o.name)
+    return m if m is not None else np.array(o.matrix_world)[None]
 
-    food = points(food_objs) if food_objs else None
-    pred = points([predator]) if predator is not None else None
-    goal_pts = None
-    if goal is not None:
-        path = curve_points(goal)
-        if path is None:
-            goal_pts = points([goal])
-        else:  # a goal point travels along the curve over the baked frame range
-            u = times / times[-1] if times[-1] > 0 else np.zeros(1)
-            local = mapping.polyline_positions(path, u)
-            m = np.broadcast_to(matrices(goal), (len(local), 4, 4))
-            world = np.einsum("tij,tj->ti", m[:, :3, :3], local) + m[:, :3, 3]
-            goal_pts = Food(times if len(times) > 1 else np.zeros(1), world[:, None] * us)
-    grid, spacing = None, 0.0
+
+def _points(objs, tracks: dict, times: np.ndarray, us: float):
+    """The objects' origins as Points, in time only where one of them moves."""
+
+    mats = [_matrices(o, tracks)[:, :3, 3] for o in objs]
+    if all(len(m) == 1 for m in mats):
+        return Food(np.zeros(1), np.stack(mats, axis=1) * us)
+    return Food(times, np.stack([np.broadcast_to(m, (len(times), 3)) for m in mats],
+                                axis=1) * us)
+
+
+def _goal_points(goal, tracks: dict, times: np.ndarray, us: float):
+    """The goal object's origin, or a point travelling along its curve over the baked
+    frame range."""
+
+    path = curve_points(goal)
+    if path is None:
+        return _points([goal], tracks, times, us)
+    u = times / times[-1] if times[-1] > 0 else np.zeros(1)
+    local = mapping.polyline_positions(path, u)
+    m = np.broadcast_to(_matrices(goal, tracks), (len(local), 4, 4))
+    world = np.einsum("tij,tj->ti", m[:, :3, :3], local) + m[:, :3, 3]
+    return Food(times if len(times) > 1 else np.zeros(1), world[:, None] * us)
+
+
+def _plan_obstacles(scene, jobs, tank, us: float):
+    """The obstacles' distance grid (and its spacing), as far as any fish sees."""
     obstacle_coll = obstacle_collection(scene)
-    if obstacle_coll is not None:
-        view = max([j.params.senses.view_range for j in jobs] + [0.0])
-        clear = max([j.params.obstacle.clearance * j.params.fin.body_length for j in jobs])
-        grid = obstacle_grid(scene, obstacle_coll, tank, us, band=view + clear)
-        spacing = 0.0 if grid is None else grid.spacing
+    if obstacle_coll is None:
+        return None, 0.0
+    view = max([j.params.senses.view_range for j in jobs] + [0.0])
+    clear = max([j.params.obstacle.clearance * j.params.fin.body_length for j in jobs])
+    grid = obstacle_grid(scene, obstacle_coll, tank, us, band=view + clear)
+    return grid, 0.0 if grid is None else grid.spacing
 
+
+def _check_inside(scene, jobs, tank, us: float) -> None:
+    """Each fish's start matrix; a fish that starts outside the tank stops the bake."""
     for j in jobs:
         p = j.parent_space
         p0 = np.eye(4) if p is None else (p[0] if p.ndim == 3 else p)
@@ -216,13 +259,6 @@ def plan(scene, objects) -> Plan:
             raise BakeError(f"Fish '{j.obj.name}' is outside the tank "
                             f"'{scene.lifefish.tank.name}': move it inside (or use Add "
                             "School, which places fish inside the tank)")
-    return Plan(scene, jobs, frames, fps, us, tank, food, warnings, obstacles=grid,
-                predator=pred, goal=goal_pts, sdf_spacing=spacing, seed=int(st.seed),
-                dt=1.0 / st.sim_rate, sense_interval=st.sense_interval / 1000.0,
-                interpolation=st.key_interpolation,
-                instanced=tuple(i for i, j in enumerate(jobs)
-                                if j.obj.lifefish.bake_as == "INSTANCE"),
-                poses=int(st.instance_poses), cache_step=int(st.instance_step))
 
 
 def _size_from_mesh(jobs, seed: int) -> None:
@@ -262,7 +298,6 @@ def _name_fish(msg: str, jobs) -> str:
 
 def simulate_plan(plan: Plan, progress=None):
     """One simulate() call for the whole school (pure numpy: safe in a worker thread)."""
-    from ..core.simulate import SimConfig, simulate
 
     starts = [j.start_matrix for j in plan.jobs]
     init_pos = np.array([m[:3, 3] for m in starts]) * plan.unit_scale
@@ -414,7 +449,6 @@ def bake(scene, objects=None, *, progress=None) -> BakeResult:
     p = plan(scene, objects)
     plan_share, sim_share = _shares(p, time.perf_counter() - t0)
     if progress is not None and progress(plan_share) is False:
-        from ..core.simulate import SimCancelled
         raise SimCancelled("bake cancelled")
     sim_progress = None if progress is None else \
         (lambda f: progress(plan_share + sim_share * f))
@@ -428,7 +462,6 @@ def bake(scene, objects=None, *, progress=None) -> BakeResult:
         while not w.finished:
             f = w.step(0.1 if progress is not None else None)
             if progress is not None and progress(done + (1 - done) * f) is False:
-                from ..core.simulate import SimCancelled
                 raise SimCancelled("bake cancelled while writing keys")
         made = instances.write(p, res, p.instanced) if p.instanced else []
     except BaseException:
@@ -500,7 +533,6 @@ class BakeJob:
 
         'failed' leaves the error in ``error`` (the scene unchanged).
         """
-        from ..core.simulate import SimCancelled
 
         if self.state in ("done", "cancelled", "failed"):
             return self.state

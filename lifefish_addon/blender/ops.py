@@ -13,7 +13,11 @@ from bpy.props import BoolProperty, FloatProperty, FloatVectorProperty, IntPrope
 from bpy.types import Operator
 from mathutils import Matrix
 
+from ..core.crowd import fill_spots
+from ..core.fit import fit
 from ..core.params import ParamError
+from ..core.simulate import SimCancelled
+from ..core.tracks import TrackError, load_tracks
 from . import bake, instances, presets
 from .props import set_params
 
@@ -96,7 +100,6 @@ class LIFEFISH_OT_bake(_SceneOperator, _TimerModal, Operator):
         return None, []
 
     def _failed(self, e) -> set:
-        from ..core.simulate import SimCancelled
 
         if isinstance(e, bake.BakeError):
             self.report({"ERROR"}, str(e))
@@ -259,7 +262,6 @@ class LIFEFISH_OT_add_school(Operator):
         Blender units. A few hundred by Count: drawn one by one as before (the same
         seed places them where it always did); more, a density, a volume, or a tank
         too full for that: ``core.crowd.fill_spots`` on the tank's own axes."""
-        from ..core.crowd import fill_spots
 
         size = max(body_length / us, max(tmpl.dimensions) if tmpl.type != "ARMATURE"
                    else _hierarchy_size(tmpl))
@@ -486,7 +488,6 @@ class FitJob:
         return not self._cancel.is_set()
 
     def run(self) -> None:
-        from ..core.fit import fit
 
         rec, base, seed, rounds, name = self.args
         try:
@@ -552,7 +553,6 @@ class LIFEFISH_OT_fit_preset(_NeedsFish, _TimerModal, Operator):
         return {"RUNNING_MODAL"}
 
     def _job(self):
-        from ..core.tracks import load_tracks
 
         base = presets.load(self.species)
         blm = self.body_length_m or base.fin.body_length
@@ -584,7 +584,6 @@ class LIFEFISH_OT_fit_preset(_NeedsFish, _TimerModal, Operator):
         return {"FINISHED"}
 
     def execute(self, context):
-        from ..core.tracks import TrackError
 
         try:
             job = self._job()

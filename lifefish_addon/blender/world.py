@@ -10,8 +10,9 @@ import bpy
 import numpy as np
 from mathutils import Euler, Matrix, Quaternion, Vector
 
-from ..core import mapping
+from ..core import mapping, sdf
 from ..core.params import ParamError
+from ..core.simulate import SdfGrid, Tank
 from .errors import BakeError
 from .fish import kind
 
@@ -47,7 +48,6 @@ def scene_fps(scene) -> float:
 
 
 def tank_of(scene, us: float):
-    from ..core.simulate import Tank
 
     tank = scene.lifefish.tank
     if tank is None:
@@ -221,8 +221,6 @@ _GRIDS: dict = {}  # obstacle grids of recent bakes, by the hash of what they we
 def _build_grid(meshes, tank, us: float, band: float):
     from mathutils.bvhtree import BVHTree
 
-    from ..core import sdf
-    from ..core.simulate import SdfGrid
 
     corners = np.array([[x, y, z] for x in (-.5, .5) for y in (-.5, .5) for z in (-.5, .5)])
     world = corners * tank.size @ tank.matrix[:3, :3].T + tank.matrix[:3, 3]  # metres

@@ -13,6 +13,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ..core.simulate import SimCancelled
 from . import keys
 from .fish import LOC, OBJECT_CHANNELS, ROT, FishJob, fin_data_path
 
@@ -248,7 +249,6 @@ class Writer:
 def write(plan: Plan, channels: list[dict], progress=None) -> None:
     """Write every fish's keys; on any error (or a progress callback returning False:
     SimCancelled) put everything back and re-raise."""
-    from ..core.simulate import SimCancelled
 
     w = Writer(plan, channels)
     try:

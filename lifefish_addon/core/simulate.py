@@ -29,11 +29,11 @@ from .sampling import Sampler, result
 from .selection import Selection
 from .senses import Senses
 from .state import ACCELERATE, BRAKE, CRUISE, FREE, GLIDE, TARGET, School, new_school
-from .traits import per_fish as _stack
+from .traits import per_fish
 from .world import Food, Points, SdfGrid, SimCancelled, SimConfig, SimResult, Tank
 
 __all__ = ["ACCELERATE", "BRAKE", "CRUISE", "FREE", "GLIDE", "TARGET", "Food", "Points",
-           "SdfGrid", "SimCancelled", "SimConfig", "SimResult", "Tank", "_stack",
+           "SdfGrid", "SimCancelled", "SimConfig", "SimResult", "Tank",
            "body_quaternion", "simulate"]
 
 
@@ -48,7 +48,7 @@ def _checked(fish: list[FishParams], config: SimConfig, fish_seeds):
     if seeds.shape != (n,):
         raise ParamError(f"fish_seeds: need one seed per fish ({n}), got {seeds.shape}")
     keys = rng.fish_keys(config.seed, seeds)
-    P = _stack(fish, keys)
+    P = per_fish(fish, keys)
     for i, f in enumerate(fish):
         if f.selection.decision_interval < dt - 1e-12:
             raise ParamError(f"fish {i} ({f.name}): selection.decision_interval = "
