@@ -82,12 +82,17 @@ def test_exact_channels_and_counters_are_judged_as_stated():
 # numpy picks its SIMD kernels at run time; NPY_DISABLE_CPU_FEATURES switches the AVX-512
 # ones off, so an AVX-512 machine runs the kernels of an AVX2-only one (the bits differ:
 # world's fin_phase by 4e-14). On an AVX2-only machine the variable changes nothing.
-AVX512 = "AVX512F AVX512CD AVX512VL AVX512BW AVX512DQ AVX512_SKX AVX512_ICL AVX512_SPR X86_V4"
+# The names of numpy 1.26 and 2.4 both (a name a release does not know is ignored).
+AVX512 = ("AVX512F AVX512CD AVX512VL AVX512BW AVX512DQ AVX512_KNL AVX512_KNM AVX512_SKX "
+          "AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR X86_V4")
 
 
 _AVX_RUN = """
 import json, numpy as np, reference_cases as rc
-from numpy._core._multiarray_umath import __cpu_features__ as cpu
+try:
+    from numpy._core._multiarray_umath import __cpu_features__ as cpu
+except ImportError:  # numpy 1
+    from numpy.core._multiarray_umath import __cpu_features__ as cpu
 out = {"avx512": bool(cpu.get("AVX512F")), "bad": {}, "same_bits": True}
 for case in ("world", "neon_tetra"):
     got, want = rc.run_case(case), dict(np.load(rc.reference_path(case)))
@@ -97,9 +102,6 @@ print(json.dumps(out))
 """
 
 
-@pytest.mark.skipif(np.lib.NumpyVersion(np.__version__) < "2.0.0",
-                    reason="numpy 1 keeps its CPU feature table elsewhere; the core run "
-                    "(numpy 2) makes this check")
 def test_the_references_hold_with_the_avx512_kernels_off():
     """The AVX2 kernels move the floats (on an AVX-512 machine the bits differ, so the
     switch took effect) and every case still matches its reference to the tolerance."""
