@@ -59,6 +59,7 @@ class Actuator:
         self.gap2 = np.empty((2, n))
         self.half_len2, self.out2 = _full(0.5 * self.length, (2, n)), np.empty((2, n))
         self.aligned = bool(np.array_equal(tank.matrix[:3, :3], np.eye(3)))
+        self.round, self.radius = tank.round, tank.radius
         self.posture_bias = P["posture_bias"]  # deg per deg: the same factor in radians
         self.force, self.boost = P["force"], P["boost"] - 1.0
         self.max_speed, self.speed_boost = P["max_speed"], P["speed_boost"] - 1.0
@@ -292,6 +293,9 @@ class Actuator:
     def near_glass(self, s: School) -> bool:
         """Whether any fish is close enough to a pane for the glass brake to bind (within
         half a body length plus its top speed times its brake time)."""
+        if self.round:  # the round pane: the gap R - r, in row x
+            self.gap2[0] = self.radius - np.hypot(s.local[0], s.local[1])
+            return bool(count_nonzero(self.gap2[0] < self.glass_reach2[0]))
         absolute(s.local[:2], out=self.gap2)
         subtract(self.half2, self.gap2, out=self.gap2)
         return bool(count_nonzero(self.gap2 < self.glass_reach2))
@@ -300,7 +304,7 @@ class Actuator:
         """H4's speed limit (n,), None where no fish swims toward a pane (no limit); in
         an unrotated tank from the gaps of ``near_glass`` and the tank-frame rows of
         the state (the same numbers as ``habitat.glass_speed_limit``)."""
-        if not self.aligned:
+        if self.round or not self.aligned:
             return habitat.glass_speed_limit(self.tank, s.pos.T, s.fwd.T, self.length,
                                              brake)
         out = self.out2

@@ -574,7 +574,38 @@ def simulation_topview(data: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray 
     if _has(data, "tank_size"):
         hx, hy = np.asarray(data["tank_size"], dtype=float).ravel()[:2] / (2 * bl)
         arena = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+        if _has(data, "tank_shape") and str(np.asarray(data["tank_shape"])) == "cylinder":
+            arena = circle_polygon(0.0, 0.0, hx)
     return pos / bl, arena
+
+
+CIRCLE_VERTICES = 90  # a circle's border polygon: within 0.06 % of the radius
+
+
+def circle_polygon(cx: float, cy: float, r: float, k: int = CIRCLE_VERTICES) -> np.ndarray:
+    """The border (k, 2) of the circle of radius r about (cx, cy), as a polygon."""
+    a = np.linspace(0.0, 2.0 * math.pi, k, endpoint=False)
+    return np.stack([cx + r * np.cos(a), cy + r * np.sin(a)], axis=1)
+
+
+def fitted_circle(polygon: np.ndarray, rel_tol: float = 0.05) -> tuple[float, float, float] | None:
+    """(cx, cy, r) of a round arena's border polygon, None for any other shape.
+
+    Round: at least 8 vertices, each within ``rel_tol`` x r of the least-squares
+    circle through them (x^2 + y^2 = 2 cx x + 2 cy y + r^2 - cx^2 - cy^2)."""
+    a = np.asarray(polygon, dtype=float)
+    if a.ndim != 2 or a.shape[1] != 2 or len(a) < 8 or not np.all(np.isfinite(a)):
+        return None
+    design = np.column_stack([2.0 * a, np.ones(len(a))])
+    sol = np.linalg.lstsq(design, (a * a).sum(axis=1), rcond=None)[0]
+    cx, cy = float(sol[0]), float(sol[1])
+    r2 = float(sol[2]) + cx * cx + cy * cy
+    if not r2 > 0:
+        return None
+    r = math.sqrt(r2)
+    if np.abs(np.hypot(a[:, 0] - cx, a[:, 1] - cy) - r).max() > rel_tol * r:
+        return None
+    return cx, cy, r
 
 
 # ------------------------------------------------------------------------ summary

@@ -1,7 +1,8 @@
 """Hard constraints, where the soft steering failed: no two fish interpenetrate, no fish
 enters an obstacle or leaves the tank. Each use is counted per fish.
 
-Bodies (``collision.py``, C6) are resolved last, inside the tank's box (the clamp runs
+A cylinder holds a fish radially and in height, a box per axis. Bodies
+(``collision.py``, C6) are resolved last, inside the tank (the clamp runs
 in every pass, so a push never leaves a fish outside it), on a Verlet pair list that
 is rebuilt only when some fish has moved half its skin since it was made."""
 
@@ -43,6 +44,8 @@ class Constraints:
         self.skin = SKIN_STEPS * top * float(config.dt)
         self.pairs, self.built = None, None
         self.centre, self.lim = tank.matrix[:3, 3], self.lim3.T.copy()
+        self.tank, self.round = tank, tank.round  # a cylinder: held radially and in height
+        self.r_lim, self.z_lim = self.lim3[0].copy(), self.lim3[2].copy()
 
     def to_local(self, s: School) -> None:
         """Positions into tank coordinates (the senses read them too)."""
@@ -65,7 +68,16 @@ class Constraints:
                 s.contained += inside
                 pos += (maximum(self.gap - od, 0.0) * inside) * on.T
         self.to_local(s)
-        local = s.local
+        if self.round:
+            self._hold_round(s)
+        else:
+            self._hold_box(s)
+        if self.bodies:
+            self.resolve_bodies(s)
+
+    def _hold_box(self, s: School) -> None:
+        """Each fish outside the box (within its margin) clamped back, counted."""
+        pos, local = s.pos, s.local
         absolute(local, out=self.tmp3)
         greater(self.tmp3, self.lim3, out=self.out3)
         if count_nonzero(self.out3):
@@ -75,11 +87,25 @@ class Constraints:
             minimum(local, self.lim3, out=local)
             copyto(pos, local + self.c3 if self.aligned else self.R @ local + self.c3,
                       where=outside)
-        if self.bodies:
-            self.resolve_bodies(s)
+
+    def _hold_round(self, s: School) -> None:
+        """Each fish outside the cylinder (within its margin) pulled back radially and
+        in height, counted."""
+        local = s.local
+        r = np.hypot(local[0], local[1])
+        outside = (r > self.r_lim) | (np.abs(local[2]) > self.z_lim)
+        if not outside.any():
+            return
+        s.contained += outside
+        local[:2] *= np.where(r > self.r_lim, self.r_lim / np.maximum(r, 1e-300), 1.0)
+        np.clip(local[2], -self.z_lim, self.z_lim, out=local[2])
+        copyto(s.pos, local + self.c3 if self.aligned else self.R @ local + self.c3,
+               where=outside)
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
         """Positions (n, 3) clamped into the tank within each fish's margin."""
+        if self.round:
+            return self.tank.clamp((p - self.centre) @ self.R, self.lim) @ self.RT + self.centre
         if self.aligned:
             return np.clip(p - self.centre, -self.lim, self.lim) + self.centre
         return np.clip((p - self.centre) @ self.R, -self.lim, self.lim) @ self.RT + self.centre

@@ -30,10 +30,27 @@ CLOSING = 0.05  # H4: the cosine toward a pane above which a fish swims toward i
 
 
 class Box(Protocol):
-    """A tank: ``matrix`` (4, 4) rigid tank-to-world frame, ``size`` (3,) inner edges."""
+    """A tank: ``matrix`` (4, 4) rigid tank-to-world frame, ``size`` (3,) inner edges
+    (a cylinder's diameter twice and its height), ``shape`` "box" or "cylinder"."""
 
     matrix: np.ndarray
     size: np.ndarray
+    shape: str
+
+
+def _round(tank: Box) -> bool:
+    return getattr(tank, "shape", "box") == "cylinder"
+
+
+def radial(local: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distance from the axis (n,) and outward unit normal (n, 3, level) of tank-frame
+    points in a cylinder; on the axis, the level heading of ``f`` stands in."""
+    r = np.hypot(local[:, 0], local[:, 1])
+    n = local * np.array([1.0, 1.0, 0.0])
+    at_axis = r < 1e-12
+    if at_axis.any():
+        n[at_axis] = _horizontal(f[at_axis])
+    return r, _unit(n)
 
 
 class Distances(Protocol):
@@ -84,12 +101,15 @@ def wall_following(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndarr
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Swim along the nearest glass at ``wall_distance`` body lengths (H1).
 
-    Only the four side walls are glass. A fish follows the nearest pane when it sees
-    it: closer than its view range (or twice the preferred distance, whichever is
-    more); in a corner, the other panes closer than d* push it inward. Heading
+    Only the side walls are glass (a box's four panes, a cylinder's round one). A fish
+    follows the nearest pane when it sees it: closer than its view range (or twice the
+    preferred distance, whichever is more); in a box's corner, the other panes closer
+    than d* push it inward. Heading
     (n, 3) in the world and weight (n,); weight 0 where off or no pane is in range.
     """
     local, f = _local(tank, pos, fwd)
+    if _round(tank):
+        return _round_following(tank, local, f, length, wall_distance, weight, view_range)
     half = tank.size / 2.0
     gaps = np.concatenate([half[:2] - local[:, :2], half[:2] + local[:, :2]], axis=1)
     k = np.argmin(gaps, axis=1)  # +x, +y, -x, -y
@@ -105,6 +125,18 @@ def wall_following(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndarr
     heading[:, :2] += inward[:, 2:] - inward[:, :2]
     engaged = (pref > 0) & (delta < np.maximum(view_range, 2.0 * pref))
     return _unit(heading) @ tank.matrix[:3, :3].T, weight * engaged
+
+
+def _round_following(tank: Box, local: np.ndarray, f: np.ndarray, length: np.ndarray,
+                     wall_distance: np.ndarray, weight: np.ndarray, view_range: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """H1 along a cylinder's round glass: the distance R - r, the normal radial."""
+    r, out = radial(local, f)
+    delta = tank.size[0] / 2.0 - r
+    pref = wall_distance * length
+    heading = hold_distance(f, -out, delta, pref, np.maximum(pref, length))
+    engaged = (pref > 0) & (delta < np.maximum(view_range, 2.0 * pref))
+    return heading @ tank.matrix[:3, :3].T, weight * engaged
 
 
 def wall_trigger(view_range: np.ndarray, wall_distance: np.ndarray, length: np.ndarray,
@@ -134,6 +166,10 @@ def glass_speed_limit(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.nd
     the fish swims away from or along the glass, or ``brake_time`` is 0 (off).
     """
     local, f = _local(tank, pos, fwd)
+    if _round(tank):  # one round pane: the gap R - r and the cosine toward its normal
+        r, normal = radial(local, f)
+        gap = tank.size[0] / 2.0 - r - 0.5 * length
+        return glass_limit(gap[None], np.einsum("ij,ij->i", normal, f)[None], brake_time)
     gap = tank.size[:2] / 2.0 - np.abs(local[:, :2]) - 0.5 * length[:, None]
     out = np.sign(local[:, :2]) * f[:, :2]  # cosine toward each pane the fish is nearer
     return glass_limit(gap.T, out.T, brake_time)

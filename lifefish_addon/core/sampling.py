@@ -95,4 +95,5 @@ def result(fish: list[FishParams], config: SimConfig, P: dict, seeds: np.ndarray
         fps=float(config.fps), params=params,
         extra={"yaw_rate": out_wyaw, "fear": out_fear, "separated_count": s.separated,
                "collided_count": s.collided,
+               **({"tank_shape": np.array(tank.shape)} if tank.round else {}),
                **pose})

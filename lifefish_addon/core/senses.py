@@ -42,6 +42,26 @@ def _full(value, shape) -> np.ndarray:
     return np.ascontiguousarray(np.broadcast_to(value, shape), dtype=np.float64)
 
 
+def round_wall(local: np.ndarray, ft: np.ndarray, radius: float, dist: np.ndarray,
+               facing: np.ndarray, sgn: np.ndarray) -> np.ndarray:
+    """The round glass of a cylinder as the walls sense sees a face, in place.
+
+    Row x of ``dist`` and ``facing`` (3, n) becomes the distance R - r to the glass
+    and the cosine between the forward axis ``ft`` (tank frame) and the outward
+    normal at the fish (the radial direction; the heading's own where r = 0), with
+    ``sgn`` x 1; row y becomes a face never seen (facing 0). Returns the normal's x
+    and y (2, n)."""
+    r = np.hypot(local[0], local[1])
+    at_axis = r < 1e-12
+    normal = np.where(at_axis, ft[:2], local[:2]) / np.maximum(
+        np.where(at_axis, np.hypot(ft[0], ft[1]), r), 1e-12)
+    dist[0], dist[1] = radius - r, radius
+    facing[0] = normal[0] * ft[0] + normal[1] * ft[1]
+    facing[1] = 0.0
+    sgn[:2] = 1.0
+    return normal
+
+
 class Senses:
     """The senses of N fish: view range, field of view, and the world they look at."""
 
@@ -110,6 +130,7 @@ class Senses:
         self.not_follow3 = np.ascontiguousarray(np.broadcast_to(~(pref > 0), (3, n)))
         self.all_follow = bool(np.all(pref > 0))
         self.trig3 = np.empty((3, n))
+        self.round, self.radius = config.tank.round, config.tank.radius
 
     def _trigger(self, facing: np.ndarray) -> np.ndarray:
         """``habitat.wall_trigger`` for the three faces ahead (3, n), into a buffer."""
@@ -134,6 +155,8 @@ class Senses:
         multiply(sgn, s.local, out=dist)
         subtract(self.half3, dist, out=dist)
         absolute(ft, out=facing)
+        if self.round:  # the round glass in rows x and y (see round_wall)
+            self.normal_xy = round_wall(s.local, ft, self.radius, dist, facing, sgn)
         if self.follow_on:  # a wall-follower turns away later (habitat.wall_trigger)
             less(dist, self._trigger(facing), out=seen)
         else:
@@ -152,6 +175,8 @@ class Senses:
         tmp3 *= sgn
         if self.follow_on:  # a wall-follower turns from the glass nearly level
             tmp3[2] += self.level * ft[2]
+        if self.round:  # the outward normal's x and y, as sgn is the box's
+            tmp3[:2] = tmp3[0] * self.normal_xy
         subtract(s.fwd, tmp3 if self.aligned else self.R @ tmp3, out=self.steer)
         return any_wall, self.steer
 

@@ -114,16 +114,19 @@ def _start_pose(keys, tank: Tank, margin, initial_position, initial_yaw, initial
     R, centre = tank.matrix[:3, :3], tank.matrix[:3, 3]
     if initial_position is None:
         u3 = np.stack([rng.symmetric(keys, _INIT_COUNTER, k) for k in range(3)], axis=1)
+        if tank.round:  # the square of draws mapped onto the disc, radius by radius
+            r = np.hypot(u3[:, 0], u3[:, 1])
+            u3[:, :2] *= (np.abs(u3[:, :2]).max(axis=1) / np.maximum(r, 1e-300))[:, None]
         pos = centre + (u3 * lim * 0.8) @ R.T
     else:
         pos = _floats(initial_position, (n, 3), "initial positions")
         local = tank.to_local(pos)
-        out = np.any(np.abs(local) > tank.size / 2.0 + 1e-9, axis=1)
+        out = ~tank.inside(local, tol=1e-9)
         if np.any(out):
             i = int(np.argmax(out))
             raise ParamError(f"fish {i} starts outside the tank at "
                              f"{np.round(pos[i], 4).tolist()}: move it inside the tank object")
-        pos = centre + np.clip(local, -lim, lim) @ R.T
+        pos = centre + tank.clamp(local, lim) @ R.T
     yaw = (rng.symmetric(keys, _INIT_COUNTER, 3) * math.pi if initial_yaw is None
            else _floats(initial_yaw, (n,), "initial yaw"))
     pitch = np.zeros(n) if initial_pitch is None else _floats(initial_pitch, (n,),

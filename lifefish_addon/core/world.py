@@ -17,14 +17,22 @@ class SimCancelled(Exception):
     """The progress callback asked the simulation to stop."""
 
 
+SHAPES = ("box", "cylinder")
+
+
 @dataclass(frozen=True)
 class Tank:
-    """A box: rigid frame ``matrix`` (tank to world) and inner edge lengths ``size``."""
+    """A box or an upright cylinder: rigid frame ``matrix`` (tank to world, origin at the
+    centre, z up) and the inner extent ``size``: a box's edge lengths, or a cylinder's
+    diameter twice (x, y) and its height (z)."""
 
     matrix: np.ndarray
     size: np.ndarray
+    shape: str = "box"
 
     def __post_init__(self) -> None:
+        if self.shape not in SHAPES:
+            raise ParamError(f"tank shape {self.shape!r}: must be one of {', '.join(SHAPES)}")
         m = np.asarray(self.matrix, dtype=np.float64)
         s = np.asarray(self.size, dtype=np.float64)
         if m.shape != (4, 4) or not np.all(np.isfinite(m)):
@@ -36,12 +44,48 @@ class Tank:
         if s.shape != (3,) or not np.all(np.isfinite(s)) or np.any(s <= 0):
             raise ParamError(f"tank size {s.tolist()}: every edge must be a positive "
                              "length in metres; give the tank object a real volume")
+        if self.shape == "cylinder" and not math.isclose(s[0], s[1], rel_tol=1e-9):
+            raise ParamError(f"cylinder tank size {s.tolist()}: x and y are its diameter "
+                             "and must be equal (use Tank.cylinder(matrix, radius, height))")
         object.__setattr__(self, "matrix", m)
         object.__setattr__(self, "size", s)
 
     @classmethod
-    def from_box(cls, matrix_world, local_min, local_max) -> Tank:
-        """The tank of a box with local bounds under any rotation, scale or mirror."""
+    def cylinder(cls, matrix, radius: float, height: float) -> Tank:
+        """An upright cylinder of ``radius`` and ``height`` (m) centred on ``matrix``."""
+        return cls(matrix, np.array([2.0 * radius, 2.0 * radius, height], dtype=float),
+                   "cylinder")
+
+    @property
+    def round(self) -> bool:
+        return self.shape == "cylinder"
+
+    @property
+    def radius(self) -> float:
+        """A cylinder's radius (m); for a box, half its shorter side."""
+        return float(self.size[:2].min()) / 2.0
+
+    def inside(self, local: np.ndarray, margin=0.0, tol: float = 0.0) -> np.ndarray:
+        """Whether tank-frame points (n, 3) are inside, ``margin`` (scalar or (n,)) in
+        from every wall, with ``tol`` slack."""
+        m = np.asarray(margin, dtype=float).reshape(-1, 1)
+        lim = self.size / 2.0 - m + tol
+        if not self.round:
+            return np.all(np.abs(local) <= lim, axis=1)
+        r = np.hypot(local[:, 0], local[:, 1])
+        return (r <= lim[:, 0]) & (np.abs(local[:, 2]) <= lim[:, 2])
+
+    def clamp(self, local: np.ndarray, lim: np.ndarray) -> np.ndarray:
+        """Tank-frame points (n, 3) held within ``lim`` (n, 3) of the centre: per axis in
+        a box; radially (lim x) and in height (lim z) in a cylinder."""
+        if not self.round:
+            return np.clip(local, -lim, lim)
+        return clamp_round(local, lim[:, 0], lim[:, 2])
+
+    @classmethod
+    def from_box(cls, matrix_world, local_min, local_max, shape: str = "box") -> Tank:
+        """The tank of a box (or of the upright cylinder filling it, ``shape``
+        "cylinder") with local bounds under any rotation, scale or mirror."""
         m = np.asarray(matrix_world, dtype=np.float64)
         lo, hi = np.asarray(local_min, float), np.asarray(local_max, float)
         if m.shape != (4, 4) or not np.all(np.isfinite(m)):
@@ -61,11 +105,28 @@ class Tank:
         centre = m[:3, :3] @ ((lo + hi) / 2) + m[:3, 3]
         rigid = np.eye(4)
         rigid[:3, :3], rigid[:3, 3] = axes, centre
-        return cls(rigid, edge)
+        if shape == "cylinder":
+            if not math.isclose(edge[0], edge[1], rel_tol=0.02):
+                raise ParamError(f"a cylinder tank needs equal x and y sizes, got "
+                                 f"{edge[0]:.4g} and {edge[1]:.4g} m: scale it equally in "
+                                 "x and y, or choose the Box shape")
+            return cls.cylinder(rigid, float(edge[:2].mean()) / 2.0, float(edge[2]))
+        return cls(rigid, edge, shape)
 
     def to_local(self, world: np.ndarray) -> np.ndarray:
         """World points (..., 3) into tank coordinates."""
         return (world - self.matrix[:3, 3]) @ self.matrix[:3, :3]
+
+
+def clamp_round(local: np.ndarray, r_lim, z_lim) -> np.ndarray:
+    """Points (n, 3) pulled radially within ``r_lim`` of the axis and within ``z_lim`` of
+    mid-height (each (n,) or scalar)."""
+    out = np.array(local, dtype=float)
+    r = np.hypot(out[:, 0], out[:, 1])
+    scale = np.where(r > r_lim, r_lim / np.maximum(r, 1e-300), 1.0)
+    out[:, :2] *= scale[:, None]
+    out[:, 2] = np.clip(out[:, 2], -z_lim, z_lim)
+    return out
 
 
 @dataclass(frozen=True)
