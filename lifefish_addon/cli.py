@@ -44,15 +44,29 @@ def _track_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--body-length-m", type=float,
                    help="real body length in metres (default: the species preset's)")
     p.add_argument("--arena", metavar="X0,Y0,X1,Y1",
-                   help="arena box in file units (else the file's border, else the tracks' "
+                   help="arena in file units: a box X0,Y0,X1,Y1 or a round arena "
+                        "circle:CX,CY,R (else the file's border, else the tracks' "
                         "bounding box)")
+
+
+def _arena(text: str) -> tuple:
+    """--arena: a box X0,Y0,X1,Y1 or a circle circle:CX,CY,R (file units)."""
+    if text.strip().lower().startswith("circle"):
+        body = text.strip()[len("circle"):]
+        if not body.startswith(":"):
+            raise CliError(f"--arena {text!r}: a round arena is circle:CX,CY,R")
+        cx, cy, r = _floats(body[1:], 3, "--arena circle:CX,CY,R")
+        if r <= 0:
+            raise CliError(f"--arena {text!r}: the radius R must be positive")
+        return ("circle", cx, cy, r)
+    return tuple(_floats(text, 4, "--arena X0,Y0,X1,Y1 (or circle:CX,CY,R)"))
 
 
 def _track_kwargs(args) -> dict:
     blm = args.body_length_m
     if blm is None:
         blm = load_preset(getattr(args, "preset", None) or DEFAULT_SPECIES).fin.body_length
-    arena = _floats(args.arena, 4, "--arena") if args.arena else None
+    arena = _arena(args.arena) if args.arena else None
     return {"fps": args.fps, "body_length": args.body_length, "body_length_m": blm,
             "arena": arena}
 
@@ -72,7 +86,10 @@ def _parser() -> argparse.ArgumentParser:
     s.add_argument("--sense-interval", type=float, default=SimConfig.sense_interval,
                    help="seconds between two looks of the senses (0: every step)")
     s.add_argument("--tank", default="0.9,0.45,0.45",
-                   help="tank inner size X,Y,Z in metres (centred at the origin)")
+                   help="tank inner size X,Y,Z in metres (centred at the origin); a "
+                        "cylinder: DIAMETER,HEIGHT (or X,Y,Z with X = Y)")
+    s.add_argument("--tank-shape", choices=("box", "cylinder"), default="box",
+                   help="box, or an upright cylinder (round arena)")
     s.add_argument("--food", action="append", default=[], metavar="X,Y,Z",
                    help="a food point in world metres (repeatable)")
     s.add_argument("--out", required=True, help="output .npz path")
@@ -118,6 +135,18 @@ def _parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _tank(text: str, shape: str) -> Tank:
+    """--tank with --tank-shape: a box X,Y,Z, or a cylinder D,H (or X,Y,Z with X = Y)."""
+    if shape == "box":
+        return Tank(np.eye(4), np.array(_floats(text, 3, "--tank")))
+    n = len(text.split(","))
+    vals = _floats(text, 2 if n == 2 else 3, "--tank DIAMETER,HEIGHT (cylinder)")
+    if n == 3 and not math.isclose(vals[0], vals[1], rel_tol=1e-9):
+        raise CliError(f"--tank {text} with --tank-shape cylinder: X and Y are its diameter "
+                       "and must be equal (or give DIAMETER,HEIGHT)")
+    return Tank.cylinder(np.eye(4), vals[0] / 2.0, vals[-1])
+
+
 def cmd_simulate(args) -> int:
     if args.fish < 1:
         raise CliError(f"--fish {args.fish}: need at least one fish")
@@ -125,8 +154,7 @@ def cmd_simulate(args) -> int:
         raise CliError(f"--seconds {args.seconds}: must be a positive number")
     if not (math.isfinite(args.fps) and args.fps > 0):
         raise CliError(f"--fps {args.fps}: must be a positive number")
-    size = np.array(_floats(args.tank, 3, "--tank"))
-    tank = Tank(np.eye(4), size)
+    tank = _tank(args.tank, args.tank_shape)
     food = None
     if args.food:
         food = Food(np.zeros(1), np.array([_floats(f, 3, "--food") for f in args.food]))
@@ -220,11 +248,23 @@ def cmd_fit(args) -> int:
     except (TrackError, OSError) as e:
         raise CliError(str(e)) from None
     name = args.name or os.path.splitext(os.path.basename(args.out))[0]
-    result = fit(rec, base, seed=args.seed, rounds=args.rounds, name=name,
-                 progress=lambda f, t: _progress_bar(f, t))
+    try:
+        result = fit(rec, base, seed=args.seed, rounds=args.rounds, name=name,
+                     progress=lambda f, t: _progress_bar(f, t))
+    except KeyboardInterrupt:  # Ctrl-C: one line, nothing written
+        print(f"\nlifefish: fit cancelled: {args.out} not written", file=sys.stderr)
+        return 130
     _progress_bar(1.0, "done")
     print(table(result))
-    save_preset(result.params, args.out)
+    part = f"{args.out}.part"
+    try:  # written whole or not at all
+        save_preset(result.params, part)
+        os.replace(part, args.out)
+    except KeyboardInterrupt:
+        if os.path.exists(part):
+            os.remove(part)
+        print(f"lifefish: fit cancelled: {args.out} not written", file=sys.stderr)
+        return 130
     print(f"wrote {args.out}")
     return 0
 

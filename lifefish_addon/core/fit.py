@@ -34,8 +34,19 @@ SMOOTH_S = 0.15  # moving average of the acceleration before labelling
 CRUISE_SIGMA = 0.25  # |a| below this x robust std: cruise
 BRAKE_SIGMA = 1.0  # a below -this x robust std: brake (between: glide)
 PRIOR_COUNT = 0.5  # pseudo-count per transition, so no row is empty
-MIN_SIM_S = 60.0
+# Each round simulates SIM_S seconds of MIN_SIM_FISH to MAX_SIM_FISH fish (the
+# recording's count where it is in between), however long the recording: at 25 fps that
+# is 3 or more 256-sample Welch segments per fish and axis for the spectrum's slope,
+# and hundreds of bursts and thousands of accelerations for the others.
+SIM_S = 40.0
 MIN_SIM_FISH = 8
+MAX_SIM_FISH = 16
+# The recording's statistics (and the direct estimate) come from at most SAMPLE_S
+# seconds of it: windows of WINDOW_S (at least WINDOW_SEGMENTS Welch segments) spread
+# evenly over a longer recording.
+SAMPLE_S = 300.0
+WINDOW_S = 30.0
+WINDOW_SEGMENTS = 4
 ROUNDS = 50
 CONTAINED_LIMIT = 0.005  # share of fish-steps held in the tank by the hard constraint
 DAMPING = 0.8  # share of the secant step taken (the statistics are noisy)
@@ -208,7 +219,8 @@ def direct_estimate(rec: Recording, base: FishParams, name: str = "Fitted",
     border, which is also the first view range. Top-view data keeps the fish level
     (pitch variety 0, max pitch at its lowest, 1 degree).
     """
-    fs, blm = rec.fps, rec.body_length_m
+    fs, blm, whole = rec.fps, rec.body_length_m, rec
+    rec = sample_windows(rec)
     kin = analysis.topview_kinematics(rec.position, fs)
     speed, acc = kin["speed"], kin["acceleration"]
     labels = label_speed(speed, fs)
@@ -219,7 +231,8 @@ def direct_estimate(rec: Recording, base: FishParams, name: str = "Fitted",
     d = base.to_dict()
     d["name"] = name
     d["description"] = (f"Fitted by lifefish fit (seed {seed}) to {rec.source}: "
-                        f"{rec.position.shape[1]} fish, {rec.duration_s:.0f} s at {fs:g} fps, "
+                        f"{whole.position.shape[1]} fish, {whole.duration_s:.0f} s at "
+                        f"{fs:g} fps, "
                         f"body length {blm:g} m; started from the {base.name} preset.")
     d["fin"]["body_length"] = blm
     d["actuator"]["max_speed"] = _clip("actuator", "max_speed", np.percentile(sp, 99.5) * blm)
@@ -325,28 +338,56 @@ class FitResult:
     rounds: list[dict[str, float]] = field(default_factory=list)
 
 
+def sample_windows(rec: Recording, total_s: float = SAMPLE_S,
+                   window_s: float = WINDOW_S) -> Recording:
+    """The recording itself when at most ``total_s`` long, else windows of ``window_s``
+    (at least WINDOW_SEGMENTS Welch segments) spread evenly over it, ``total_s`` in
+    all, one NaN frame between two (a break every statistic respects)."""
+    n_t = rec.position.shape[0]
+    width = max(int(round(window_s * rec.fps)), WINDOW_SEGMENTS * analysis.WELCH_SEGMENT)
+    count = max(1, int(total_s * rec.fps) // width)
+    if n_t <= count * width:
+        return rec
+    starts = np.linspace(0, n_t - width, count).round().astype(int)
+    gap = np.full((1, *rec.position.shape[1:]), np.nan)
+    parts = [p for a in starts for p in (rec.position[a:a + width], gap)][:-1]
+    return Recording(np.concatenate(parts), rec.fps, rec.arena, rec.body_length_m,
+                     rec.unit_per_bl, rec.source)
+
+
 def tank_for(rec: Recording, view_range: float = 0.0) -> Tank:
-    """A box the arena's size. 3D data: as deep as the heights used; top view: as deep
-    as wide and more than twice the view range, so the level fish, started at mid
-    depth, never see floor or ceiling."""
+    """A tank of the arena's shape and size: an upright cylinder for a round arena
+    (``Recording.round_arena``), else a box. 3D data: as deep as the heights used; top
+    view: as deep as wide and more than twice the view range, so the level fish,
+    started at mid depth, never see floor or ceiling."""
     w, h = rec.arena_size_m()
+    circle = rec.round_arena()
+    if circle is not None:
+        w = h = 2.0 * circle[2] * rec.body_length_m
     if rec.position.shape[-1] == 3:
         z = rec.position[..., 2]
         depth = max(float(np.nanmax(z) - np.nanmin(z)) * rec.body_length_m,
                     2.0 * rec.body_length_m)
     else:
         depth = max(4.0 * rec.body_length_m, 2.2 * view_range, min(w, h))
+    if circle is not None:
+        return Tank.cylinder(np.eye(4), w / 2.0, depth)
     return Tank(np.eye(4), np.array([w, h, depth]))
 
 
 def simulated_stats(params: FishParams, rec: Recording, seed: int, n_fish: int | None = None,
                     seconds: float | None = None) -> dict[str, float]:
-    """Top-view metrics of ``params`` simulated in the recording's arena at its frame rate."""
-    n = n_fish or max(rec.position.shape[1], MIN_SIM_FISH)
-    secs = seconds or max(rec.duration_s, MIN_SIM_S)
+    """Top-view metrics of ``params`` simulated in the recording's arena at its frame
+    rate: SIM_S seconds of the recording's fish count held within MIN_SIM_FISH to
+    MAX_SIM_FISH, whatever the recording's length."""
+    n = n_fish or min(max(rec.position.shape[1], MIN_SIM_FISH), MAX_SIM_FISH)
+    secs = seconds or SIM_S
     tank = tank_for(rec, params.senses.view_range)
     cfg = SimConfig(tank=tank, fps=rec.fps, n_frames=int(secs * rec.fps) + 1, seed=seed)
     start = np.random.default_rng(seed).uniform(-0.8, 0.8, (n, 3))
+    if tank.round:  # the square of draws onto the disc, radius by radius
+        start[:, :2] *= (np.abs(start[:, :2]).max(axis=1)
+                         / np.maximum(np.hypot(start[:, 0], start[:, 1]), 1e-12))[:, None]
     start *= tank.size / 2 - params.fin.body_length
     if rec.position.shape[-1] == 2:  # mid-depth: the floor stays out of view
         start[:, 2] = 0.0
@@ -480,7 +521,8 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
     returning False stops early (the best preset so far is returned). Same seed, same
     preset.
     """
-    target = analysis.topview_metrics(rec.position, rec.fps, rec.arena)
+    sample = sample_windows(rec)
+    target = analysis.topview_metrics(sample.position, sample.fps, sample.arena)
     params = direct_estimate(rec, base, name, seed)
     history: list[tuple[FishParams, dict]] = []
     best: tuple[float, FishParams, dict] | None = None

@@ -44,20 +44,26 @@ def _full(value, shape) -> np.ndarray:
 
 def round_wall(local: np.ndarray, ft: np.ndarray, radius: float, dist: np.ndarray,
                facing: np.ndarray, sgn: np.ndarray) -> np.ndarray:
-    """The round glass of a cylinder as the walls sense sees a face, in place.
+    """The round glass of a cylinder as the walls sense sees a box's face, in place.
 
-    Row x of ``dist`` and ``facing`` (3, n) becomes the distance R - r to the glass
-    and the cosine between the forward axis ``ft`` (tank frame) and the outward
-    normal at the fish (the radial direction; the heading's own where r = 0), with
-    ``sgn`` x 1; row y becomes a face never seen (facing 0). Returns the normal's x
-    and y (2, n)."""
-    r = np.hypot(local[0], local[1])
-    at_axis = r < 1e-12
-    normal = np.where(at_axis, ft[:2], local[:2]) / np.maximum(
-        np.where(at_axis, np.hypot(ft[0], ft[1]), r), 1e-12)
-    dist[0], dist[1] = radius - r, radius
-    facing[0] = normal[0] * ft[0] + normal[1] * ft[1]
-    facing[1] = 0.0
+    The face ahead is the glass's tangent plane where the heading meets it: at ray
+    length s (|p + s f_h| = R, f_h the forward axis ``ft``'s level part, tank frame),
+    outward normal n = (p + s f_h) / R. Row x of ``dist`` and ``facing`` (3, n)
+    becomes the distance to that plane, s (n . f), and the cosine n . f, with ``sgn``
+    x 1; row y a face never seen (facing 0). A fish heading straight up or down meets
+    no glass (distance R). Returns n's x and y (2, n)."""
+    px, py, fx, fy = local[0], local[1], ft[0], ft[1]
+    a = fx * fx + fy * fy
+    b = px * fx + py * fy
+    room = maximum(radius * radius - (px * px + py * py), 0.0)
+    root = np.sqrt(b * b + a * room)
+    level = a > 1e-12
+    s = np.where(level, (root - b) / np.where(level, a, 1.0), 0.0)
+    normal = np.stack([px + s * fx, py + s * fy]) / radius
+    cos = np.where(level, root / radius, 0.0)  # n . f = (b + a s) / R
+    dist[0] = np.where(level, s * cos, radius)
+    dist[1] = radius
+    facing[0], facing[1] = cos, 0.0
     sgn[:2] = 1.0
     return normal
 

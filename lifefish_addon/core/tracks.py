@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from .analysis import circle_polygon, fitted_circle
+
 try:  # numpy 2
     from numpy._core import multiarray as _multiarray
 except ImportError:  # numpy 1.x
@@ -64,6 +66,11 @@ class Recording:
     @property
     def duration_s(self) -> float:
         return (self.position.shape[0] - 1) / self.fps
+
+    def round_arena(self) -> tuple[float, float, float] | None:
+        """(cx, cy, r) in BL when the arena's border is a circle (a round arena), else
+        None (``analysis.fitted_circle``)."""
+        return fitted_circle(self.arena)
 
     def arena_size_m(self) -> np.ndarray:
         """Width and depth (x, y) of the arena's bounding box in metres."""
@@ -274,7 +281,14 @@ def fill_gaps(position: np.ndarray, fps: float, max_gap_s: float = MAX_GAP_S) ->
 
 # ----------------------------------------------------------------------------- load
 def _arena_polygon(arena: Any, border: Any, pos: np.ndarray, source: str) -> np.ndarray:
-    """Arena polygon in file units: the flag's box, else the file's border, else the bbox."""
+    """Arena polygon in file units: the flag's box or circle, else the file's border,
+    else the bbox."""
+    if arena is not None and len(arena) == 4 and arena[0] == "circle":
+        cx, cy, r = (float(v) for v in arena[1:])
+        if not (math.isfinite(cx) and math.isfinite(cy) and math.isfinite(r) and r > 0):
+            raise TrackError(f"arena circle {cx:g},{cy:g},{r:g}: need a finite centre and "
+                             "a positive radius R")
+        return circle_polygon(cx, cy, r)
     if arena is not None:
         x0, y0, x1, y1 = (float(v) for v in arena)
         if not (x1 > x0 and y1 > y0):
@@ -308,7 +322,8 @@ def load_tracks(path: str | Path, *, body_length_m: float, fps: float | None = N
     """Read a .npy or .csv recording into a ``Recording`` (see the module docstring).
 
     ``fps`` and ``body_length`` (file units) override the file's own; a CSV without a
-    body length is taken to be in metres. ``arena`` is (X0, Y0, X1, Y1) in file units.
+    body length is taken to be in metres. ``arena`` is a box (X0, Y0, X1, Y1) or a
+    circle ("circle", CX, CY, R) in file units.
     """
     path = Path(path)
     if not path.is_file():

@@ -1,0 +1,219 @@
+"""Round tanks: a cylinder's walls held, seen, followed and braked for, as a box's are."""
+
+import math
+
+import numpy as np
+import pytest
+
+from lifefish_addon import cli
+from lifefish_addon.core import analysis, fit, habitat, senses, tracks
+from lifefish_addon.core.params import ParamError, load_preset
+from lifefish_addon.core.simulate import SimConfig, Tank, simulate
+
+L = 0.035
+R = 0.15
+
+
+def ones(n, v=1.0):
+    return np.full(n, v)
+
+
+def cylinder(radius=R, height=0.12, rot=False):
+    m = np.eye(4)
+    if rot:  # turned about its axis and moved: the frame maps it
+        a = 0.9
+        m[:3, :3] = [[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]]
+        m[:3, 3] = [0.4, -1.0, 0.2]
+    return Tank.cylinder(m, radius, height)
+
+
+def test_cylinder_tank_is_checked_and_knows_inside():
+    t = cylinder()
+    assert t.shape == "cylinder" and t.radius == pytest.approx(R)
+    np.testing.assert_allclose(t.size, [2 * R, 2 * R, 0.12])
+    pts = np.array([[0.1, 0.1, 0.0], [0.1, 0.12, 0.0], [0.0, 0.0, 0.07], [0.14, 0.0, 0.0]])
+    # the box of the same size holds the first two; the cylinder only r <= R
+    assert t.inside(pts).tolist() == [True, False, False, True]
+    assert t.inside(pts, margin=0.02).tolist() == [False, False, False, False]
+    with pytest.raises(ParamError, match="diameter"):
+        Tank(np.eye(4), np.array([0.3, 0.2, 0.1]), "cylinder")
+    with pytest.raises(ParamError, match="shape"):
+        Tank(np.eye(4), np.array([0.3, 0.3, 0.1]), "sphere")
+    with pytest.raises(ParamError, match="equal x and y"):
+        Tank.from_box(np.diag([1.0, 2.0, 1.0, 1.0]), -np.ones(3), np.ones(3), "cylinder")
+    fb = Tank.from_box(np.diag([0.5, 0.5, 0.25, 1.0]), -np.ones(3), np.ones(3), "cylinder")
+    assert fb.round and fb.radius == pytest.approx(0.5) and fb.size[2] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("rot", [False, True])
+def test_fish_stay_inside_a_cylinder_over_a_long_run(rot):
+    """Eight fish for 90 s: every sample inside the cylinder within each fish's margin
+    (half its body length), and the walls are seen: the hard containment holds a fish
+    on under 5% of its steps, against most of them when the fish look only 2 cm ahead
+    and do not brake at the glass."""
+    tank = cylinder(height=0.3, rot=rot)
+    p = load_preset("zebrafish")
+    cfg = SimConfig(tank=tank, fps=10, n_frames=901, seed=2)
+    res = simulate([p] * 8, cfg)
+    local = (res.position - tank.matrix[:3, 3]) @ tank.matrix[:3, :3]
+    margin = np.minimum(res.body_length / 2, 0.45 * tank.size.min() / 2)
+    r = np.hypot(local[..., 0], local[..., 1])
+    assert np.all(r <= R - margin + 1e-9)
+    assert np.all(np.abs(local[..., 2]) <= 0.15 - margin + 1e-9)
+    assert r.max() > R - margin.max() - L  # they do reach the glass
+    steps = 8 * 90 * 60
+    seen = res.contained_count.sum() / steps
+    assert seen < 0.05
+    blind = p.replace("senses", view_range=0.02).replace("habitat", wall_brake=0.0)
+    held = simulate([blind] * 8, SimConfig(tank=tank, fps=10, n_frames=301, seed=2))
+    assert held.contained_count.sum() / (8 * 30 * 60) > 0.5
+    assert str(res.extra["tank_shape"]) == "cylinder"
+
+
+def test_round_wall_sensing_distance_known_answer():
+    """The face ahead is the glass's tangent plane where the heading meets it: its
+    distance and the cosine toward its normal. Heading out along a radius: R - r,
+    cosine 1. Along the glass 3 cm in from it (r = 0.12 m, R = 0.15 m): the heading meets
+    it 9 cm on (3-4-5), where the normal is (0.6, 0.8), so cosine 0.6 and distance
+    0.09 x 0.6. Heading across the axis: the far side. Heading straight up: no glass."""
+    local = np.array([[0.10, 0.0, 0.0, 0.05], [0.0, 0.12, -0.05, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    ft = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
+    dist, facing, sgn = np.zeros((3, 4)), np.zeros((3, 4)), np.zeros((3, 4))
+    normal = senses.round_wall(local, ft, R, dist, facing, sgn)
+    np.testing.assert_allclose(dist[0], [R - 0.10, 0.09 * 0.6, 0.05 + R, R], atol=1e-12)
+    np.testing.assert_allclose(facing[0], [1.0, 0.6, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(normal[:, :3], [[1.0, 0.6, 0.0], [0.0, 0.8, 1.0]], atol=1e-12)
+    assert np.all(facing[1] == 0.0)  # the y row is no wall
+
+
+def test_round_wall_seen_ahead_and_steered_from():
+    """Through the walls sense: a fish 2 cm from the glass heading out sees it and steers
+    inward; heading in, or 10 cm from it with a 5 cm view, it sees nothing."""
+    from lifefish_addon.core.simulate import _checked
+    from lifefish_addon.core.state import new_school
+
+    tank = cylinder()
+    p = load_preset("zebrafish").replace("senses", view_range=0.05).replace(
+        "habitat", wall_distance=0.0)
+    cfg = SimConfig(tank=tank, fps=10, n_frames=2)
+    _, keys, P = _checked([p] * 3, cfg, None)
+    pos = np.array([[0.0, R - 0.02, 0.0], [0.0, R - 0.02, 0.0], [R - 0.10, 0.0, 0.0]])
+    s = new_school(keys, P, tank, ones(3, 0.0), 0, initial_position=pos,
+                   initial_yaw=[math.pi / 2, -math.pi / 2, 0.0])
+    sn = senses.Senses(P, cfg, 3)
+    s.local[:] = s.pos  # the tank sits at the origin unrotated
+    np.copyto(s.fwd, [[0.0, 0.0, 1.0], [1.0, -1.0, 0.0], [0.0, 0.0, 0.0]])
+    seen, steer = sn.walls(s)
+    assert seen.tolist() == [True, False, False]
+    assert steer[1, 0] < 0  # inward, away from the glass at +y
+
+
+def test_wall_following_holds_the_preferred_distance_to_the_round_glass():
+    """H1 in a cylinder: the bias points at the glass when far, away when close, along it
+    at the preferred distance; and a toy fish turning toward it settles along the glass."""
+    tank = cylinder()
+    pref = 1.0
+    lp = np.array([[0.0, R - 1.9 * L, 0.0], [0.0, R - 0.3 * L, 0.0], [0.0, R - L, 0.0]])
+    lf = np.array([[1.0, 0.0, 0.0]] * 3)
+    d, w = habitat.wall_following(tank, lp, lf, ones(3, L), ones(3, pref), ones(3), ones(3, 0.1))
+    assert np.all(w == 1.0)
+    assert d[0, 1] > 0.5 and d[1, 1] < -0.5 and abs(d[2, 1]) < 1e-9 and d[2, 0] > 0.99
+    far = habitat.wall_following(tank, np.zeros((1, 3)), lf[:1], ones(1, L), ones(1, pref),
+                                 ones(1), ones(1, 0.05))[1]
+    assert far[0] == 0.0  # out of range
+    p, f = lp[:1].copy(), habitat._unit(np.array([[1.0, 0.3, 0.0]]))
+    for _ in range(1200):
+        d, w = habitat.wall_following(tank, p, f, ones(1, L), ones(1, pref), ones(1),
+                                      ones(1, 0.1))
+        f = habitat._unit(f + np.minimum(w, 1)[:, None] * (d - f) * 4.0 / 60)
+        p = p + 0.05 / 60 * f
+    r = math.hypot(p[0, 0], p[0, 1])
+    assert R - r == pytest.approx(pref * L, abs=0.15 * L)
+    assert abs(float(p[0, :2] @ f[0, :2])) / r < 0.1  # along the glass, not into it
+
+
+def test_wall_following_keeps_simulated_fish_near_the_round_wall():
+    """Eight zebrafish for 60 s in a cylinder 14 BL across: wall-following at 2 BL keeps
+    them near that distance from the round glass (median within 1 BL of it, and over a
+    BL nearer than with it off), most of the time within 3 BL (far more than off)."""
+    tank = cylinder(radius=0.25, height=0.15)
+    p = load_preset("zebrafish").replace("habitat", wall_weight=2.0, wall_brake=0.8)
+    cfg = SimConfig(tank=tank, fps=10, n_frames=601, seed=3)
+    out = {}
+    for wd in (0.0, 2.0):
+        res = simulate([p.replace("habitat", wall_distance=wd)] * 8, cfg)
+        gap = (0.25 - np.hypot(res.position[..., 0], res.position[..., 1])) / res.body_length
+        out[wd] = gap[100:]  # after the first 10 s
+    assert abs(np.median(out[2.0]) - 2.0) < 1.0
+    assert np.median(out[2.0]) < np.median(out[0.0]) - 1.0
+    near = {k: float((v < 3.0).mean()) for k, v in out.items()}
+    assert near[2.0] > 0.7 and near[2.0] > near[0.0] + 0.2
+
+
+def test_glass_brake_at_the_round_glass_known_answer():
+    tank = cylinder()
+    gap = 0.03
+    lp = np.array([[R - L / 2 - gap, 0.0, 0.0], [R - L / 2 - gap, 0.0, 0.0],
+                   [R - L / 2 - gap, 0.0, 0.0]])
+    lf = habitat._unit(np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]]))
+    lim = habitat.glass_speed_limit(tank, lp, lf, ones(3, L), ones(3, 0.25))
+    np.testing.assert_allclose(lim[:2], [gap / 0.25, gap / 0.25 / math.sqrt(0.5)])
+    assert lim[2] == np.inf
+
+
+def test_simulate_command_makes_a_cylinder(tmp_path):
+    out = tmp_path / "round.npz"
+    assert cli.main(["simulate", "--tank-shape", "cylinder", "--tank", "0.4,0.2",
+                     "--seconds", "2", "--fish", "2", "--out", str(out)]) == 0
+    with np.load(out, allow_pickle=False) as d:
+        assert str(d["tank_shape"]) == "cylinder"
+        np.testing.assert_allclose(d["tank_size"], [0.4, 0.4, 0.2])
+        pos, arena = analysis.simulation_topview(d)
+    assert analysis.fitted_circle(arena) == pytest.approx((0.0, 0.0, 0.2 / np.median(
+        np.load(out)["body_length"])), abs=1e-9)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "--tank-shape", "cylinder"], "must be equal"),
+    (["simulate", "--tank-shape", "cylinder", "--tank", "0.4"], "DIAMETER,HEIGHT"),
+    (["simulate", "--tank-shape", "cylinder", "--tank", "0.4,-0.2"], "positive"),
+    (["simulate", "--tank-shape", "ball"], "invalid choice"),
+    (["fit", "T", "--arena", "circle:1,2"], "circle:CX,CY,R"),
+    (["fit", "T", "--arena", "circle:1,2,x"], "circle:CX,CY,R"),
+    (["fit", "T", "--arena", "circle:0,0,0"], "radius R must be positive"),
+    (["fit", "T", "--arena", "circle0,0,1"], "circle:CX,CY,R"),
+    (["fit", "T", "--arena", "1,2,3"], "X0,Y0,X1,Y1"),
+    (["compare", "A", "B", "--arena", "circle:0,0,nan"], "finite"),
+])
+def test_cli_parse_errors_are_one_line_and_exit_2(argv, words, tmp_path, capsys):
+    csv = tmp_path / "t.csv"
+    csv.write_text("track,time,x,y\n" + "".join(f"1,{i / 25},{0.01 * i},0\n"
+                                                  for i in range(100)))
+    argv = [str(csv) if a in ("T", "A", "B") else a for a in argv]
+    argv += ["--out", str(tmp_path / ("o.npz" if argv[0] == "simulate" else "o.json"))]
+    assert cli.main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("lifefish: error:") and words in err[0], err
+    assert not (tmp_path / "o.json").exists() and not (tmp_path / "o.npz").exists()
+
+
+def test_a_csv_with_a_circle_arena_is_fitted_in_a_cylinder(tmp_path):
+    """--arena circle:CX,CY,R: the arena is that circle, centred; the fit's tank is a
+    cylinder of its radius. A box arena stays a box."""
+    rng = np.random.default_rng(0)
+    a = np.cumsum(rng.normal(0, 0.1, 400))
+    x, y = 0.5 + 0.2 * np.cos(a), -0.1 + 0.2 * np.sin(a)
+    csv = tmp_path / "round.csv"
+    csv.write_text("track,time,x,y\n" + "".join(f"1,{i / 25},{x[i]},{y[i]}\n"
+                                                  for i in range(400)))
+    kw = cli._track_kwargs(cli._parser().parse_args(
+        ["fit", str(csv), "--out", "o.json", "--arena", "circle:0.5,-0.1,0.25",
+         "--body-length-m", "0.035", "--body-length", "0.035"]))
+    rec = tracks.load_tracks(csv, **kw)
+    cx, cy, r = rec.round_arena()
+    assert (cx, cy) == pytest.approx((0.0, 0.0), abs=1e-9) and r == pytest.approx(0.25 / 0.035)
+    tank = fit.tank_for(rec, 0.07)
+    assert tank.round and tank.radius == pytest.approx(0.25)
+    box = tracks.load_tracks(csv, body_length_m=0.035, arena=(0.2, -0.4, 0.8, 0.2))
+    assert box.round_arena() is None and fit.tank_for(box).shape == "box"
+    assert not fit.tank_for(tracks.load_tracks(csv, body_length_m=0.035)).round  # bbox
