@@ -342,14 +342,15 @@ def sample_windows(rec: Recording, total_s: float = SAMPLE_S,
                    window_s: float = WINDOW_S) -> Recording:
     """The recording itself when at most ``total_s`` long, else windows of ``window_s``
     (at least WINDOW_SEGMENTS Welch segments) spread evenly over it, ``total_s`` in
-    all, one NaN frame between two (a break every statistic respects)."""
+    all, two NaN frames between two (a break every statistic respects: no central
+    difference spans two windows)."""
     n_t = rec.position.shape[0]
     width = max(int(round(window_s * rec.fps)), WINDOW_SEGMENTS * analysis.WELCH_SEGMENT)
     count = max(1, int(total_s * rec.fps) // width)
     if n_t <= count * width:
         return rec
     starts = np.linspace(0, n_t - width, count).round().astype(int)
-    gap = np.full((1, *rec.position.shape[1:]), np.nan)
+    gap = np.full((2, *rec.position.shape[1:]), np.nan)
     parts = [p for a in starts for p in (rec.position[a:a + width], gap)][:-1]
     return Recording(np.concatenate(parts), rec.fps, rec.arena, rec.body_length_m,
                      rec.unit_per_bl, rec.source)
