@@ -196,7 +196,7 @@ def plan(scene, objects) -> Plan:
         p0 = np.eye(4) if p is None else (p[0] if p.ndim == 3 else p)
         j.start_matrix = p0 @ rest_basis(j.obj)
         local = tank.to_local(j.start_matrix[:3, 3] * us)
-        if np.any(np.abs(local) > tank.size / 2):
+        if not tank.inside(local[None])[0]:
             raise BakeError(f"Fish '{j.obj.name}' is outside the tank "
                             f"'{scene.lifefish.tank.name}': move it inside (or use Add "
                             "School, which places fish inside the tank)")

@@ -255,7 +255,10 @@ class LIFEFISH_OT_add_school(Operator):
         out = []
         for _ in range(self.count):
             for _try in range(500):
-                p = centre + rot @ rng.uniform(-half, half)
+                local = rng.uniform(-half, half)
+                if tank.round and np.hypot(*local[:2]) > half[0]:
+                    continue  # outside the round tank
+                p = centre + rot @ local
                 if all(np.linalg.norm(p - q) >= spacing for q in taken):
                     break
             else:

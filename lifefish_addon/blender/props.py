@@ -204,6 +204,14 @@ class LIFEFISH_PG_scene(PropertyGroup):
     tank: PointerProperty(name="Tank", type=bpy.types.Object, poll=_poll_tank,
                           description="A box-shaped mesh: its bounds (with rotation, "
                                       "scale and mirroring) are the water volume")
+    tank_shape: EnumProperty(
+        name="Tank Shape", default="AUTO",
+        items=(("AUTO", "Auto", "A cylinder when the mesh is one (its vertices on a circle "
+                "filling its bounds, 8 or more of them), else a box"),
+               ("BOX", "Box", "The mesh's bounds are a box of water"),
+               ("CYLINDER", "Cylinder", "An upright cylinder (round arena) filling the "
+                "mesh's bounds; x and y sizes must be equal")),
+        description="The water's shape: its walls are seen, followed and held as this")
     food: PointerProperty(name="Food", type=bpy.types.Collection,
                           description="Objects in this collection are food; animated "
                                       "food is followed frame by frame")

@@ -36,6 +36,7 @@ class LIFEFISH_PT_scene(_Sidebar, Panel):
         col.use_property_split = True
         col.use_property_decorate = False
         col.prop(st, "tank")
+        col.prop(st, "tank_shape")
         col.prop(st, "food")
         col.prop(st, "obstacles")
         if st.obstacles is None and not st.obstacles_chosen and \

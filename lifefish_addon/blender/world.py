@@ -65,11 +65,31 @@ def tank_of(scene, us: float):
     co = np.empty(n * 3)
     tank.data.vertices.foreach_get("co", co)
     co = co.reshape(n, 3)
+    matrix = np.array(tank.matrix_world)
+    shape = {"BOX": "box", "CYLINDER": "cylinder"}.get(scene.lifefish.tank_shape) or \
+        guess_tank_shape(co * np.linalg.norm(matrix[:3, :3], axis=0))
     try:
-        return Tank.from_box(mapping.to_metres(np.array(tank.matrix_world), us),
-                             co.min(axis=0), co.max(axis=0))
+        return Tank.from_box(mapping.to_metres(matrix, us),
+                             co.min(axis=0), co.max(axis=0), shape)
     except ParamError as e:
         raise BakeError(f"Tank '{tank.name}': {e}") from None
+
+
+def guess_tank_shape(co: np.ndarray) -> str:
+    """"cylinder" when a mesh's vertices (n, 3, local axes, scaled) are an upright
+    cylinder's: equal
+    x and y extents and every vertex off the axis on the circle that fills them (8 or
+    more at distinct angles); else "box" (a box's corners lie farther out, at sqrt 2)."""
+    lo, hi = co.min(axis=0), co.max(axis=0)
+    half = (hi - lo)[:2] / 2.0
+    if not (half.min() > 0 and half.max() <= 1.01 * half.min()):
+        return "box"
+    xy = co[:, :2] - (lo + hi)[:2] / 2.0
+    r = np.hypot(xy[:, 0], xy[:, 1])
+    ring = r > 1e-6 * half.max()  # cap centres on the axis are allowed
+    angles = np.unique(np.round(np.arctan2(xy[ring, 1], xy[ring, 0]), 4))
+    on_circle = np.all(np.abs(r[ring] - half.mean()) <= 0.01 * half.mean())
+    return "cylinder" if on_circle and angles.size >= 8 else "box"
 
 
 def is_animated(obj) -> bool:
