@@ -217,3 +217,18 @@ def test_a_csv_with_a_circle_arena_is_fitted_in_a_cylinder(tmp_path):
     box = tracks.load_tracks(csv, body_length_m=0.035, arena=(0.2, -0.4, 0.8, 0.2))
     assert box.round_arena() is None and fit.tank_for(box).shape == "box"
     assert not fit.tank_for(tracks.load_tracks(csv, body_length_m=0.035)).round  # bbox
+
+
+@pytest.mark.parametrize("name, radius_bl", [("test_trajectories_idtrackerai_with_border.npy",
+                                              6.9), ("trajectories_with_points.npy", 28.4)])
+def test_the_trajectorytools_arenas_are_round_and_fitted_in_a_cylinder(name, radius_bl,
+                                                                       tmp_path):
+    """Both recordings' border polygons (11 and 16 points) are circles to 1%: the fit
+    simulates them in a cylinder of that radius."""
+    from recordings import recording
+
+    rec = tracks.load_tracks(recording(name, tmp_path), body_length_m=L)
+    cx, cy, r = rec.round_arena()
+    assert r == pytest.approx(radius_bl, rel=0.01) and math.hypot(cx, cy) < 0.02 * r
+    tank = fit.tank_for(rec, 2 * L)
+    assert tank.round and tank.radius == pytest.approx(r * L)
