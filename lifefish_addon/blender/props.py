@@ -202,8 +202,9 @@ class LIFEFISH_PG_scene(PropertyGroup):
     """Scene-level LifeFish settings (``Scene.lifefish``)."""
 
     tank: PointerProperty(name="Tank", type=bpy.types.Object, poll=_poll_tank,
-                          description="A box-shaped mesh: its bounds (with rotation, "
-                                      "scale and mirroring) are the water volume")
+                          description="A box- or cylinder-shaped mesh: its bounds (with "
+                                      "rotation, scale and mirroring) are the water "
+                                      "volume (see Tank Shape)")
     tank_shape: EnumProperty(
         name="Tank Shape", default="AUTO",
         items=(("AUTO", "Auto", "A cylinder when the mesh is one (its vertices on a circle "
