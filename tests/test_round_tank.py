@@ -219,16 +219,24 @@ def test_a_csv_with_a_circle_arena_is_fitted_in_a_cylinder(tmp_path):
     assert not fit.tank_for(tracks.load_tracks(csv, body_length_m=0.035)).round  # bbox
 
 
-@pytest.mark.parametrize("name, radius_bl", [("test_trajectories_idtrackerai_with_border.npy",
-                                              6.9), ("trajectories_with_points.npy", 28.4)])
-def test_the_trajectorytools_arenas_are_round_and_fitted_in_a_cylinder(name, radius_bl,
-                                                                       tmp_path):
-    """Both recordings' border polygons (11 and 16 points) are circles to 1%: the fit
-    simulates them in a cylinder of that radius."""
+@pytest.mark.parametrize("name, radius_bl, holds", [
+    ("test_trajectories_idtrackerai_with_border.npy", 6.9, False),
+    ("trajectories_with_points.npy", 28.4, True)])
+def test_the_trajectorytools_arenas_are_round_and_fitted_in_a_cylinder_if_they_hold_the_fish(
+        name, radius_bl, holds, tmp_path):
+    """Both recordings' border polygons (11 and 16 points) are circles to 1%. The 15-fish
+    recording's tracks lie inside theirs: the fit simulates it in a cylinder of that
+    radius. The 8-fish recording's do not (a third of its samples lie over 0.5 BL
+    outside, up to 2.7 BL): that border is not the water's edge, and the fit keeps the
+    box around it."""
     from recordings import recording
 
     rec = tracks.load_tracks(recording(name, tmp_path), body_length_m=L)
     cx, cy, r = rec.round_arena()
     assert r == pytest.approx(radius_bl, rel=0.01) and math.hypot(cx, cy) < 0.02 * r
     tank = fit.tank_for(rec, 2 * L)
-    assert tank.round and tank.radius == pytest.approx(r * L)
+    assert tank.round == holds and (fit.round_arena(rec) is not None) == holds
+    if holds:
+        assert tank.radius == pytest.approx(r * L)
+    else:
+        np.testing.assert_allclose(tank.size[:2], rec.arena_size_m())

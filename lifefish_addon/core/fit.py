@@ -47,6 +47,7 @@ MAX_SIM_FISH = 16
 SAMPLE_S = 300.0
 WINDOW_S = 30.0
 WINDOW_SEGMENTS = 4
+OUTSIDE_BL, OUTSIDE_SHARE = 0.5, 0.01  # a round border holds its tracks: 99% within 0.5 BL
 ROUNDS = 50
 CONTAINED_LIMIT = 0.005  # share of fish-steps held in the tank by the hard constraint
 DAMPING = 0.8  # share of the secant step taken (the statistics are noisy)
@@ -356,13 +357,27 @@ def sample_windows(rec: Recording, total_s: float = SAMPLE_S,
                      rec.unit_per_bl, rec.source)
 
 
-def tank_for(rec: Recording, view_range: float = 0.0) -> Tank:
-    """A tank of the arena's shape and size: an upright cylinder for a round arena
-    (``Recording.round_arena``), else a box. 3D data: as deep as the heights used; top
-    view: as deep as wide and more than twice the view range, so the level fish,
-    started at mid depth, never see floor or ceiling."""
-    w, h = rec.arena_size_m()
+def round_arena(rec: Recording) -> tuple[float, float, float] | None:
+    """(cx, cy, r) in BL of a round arena that holds its tracks, else None: the border is
+    a circle (``Recording.round_arena``) and at most OUTSIDE_SHARE of the tracked samples
+    lie more than OUTSIDE_BL outside it (a border that does not enclose the tracks is
+    not the water's edge: the fit keeps to the box that bounds it)."""
     circle = rec.round_arena()
+    if circle is None:
+        return None
+    xy = rec.position[..., :2].reshape(-1, 2)
+    xy = xy[np.isfinite(xy[:, 0])]
+    beyond = np.hypot(xy[:, 0] - circle[0], xy[:, 1] - circle[1]) > circle[2] + OUTSIDE_BL
+    return circle if xy.size and beyond.mean() <= OUTSIDE_SHARE else None
+
+
+def tank_for(rec: Recording, view_range: float = 0.0) -> Tank:
+    """A tank of the arena's shape and size: an upright cylinder for a round arena that
+    holds its tracks (``round_arena``), else a box. 3D data: as deep as the heights
+    used; top view: as deep as wide and more than twice the view range, so the level
+    fish, started at mid depth, never see floor or ceiling."""
+    w, h = rec.arena_size_m()
+    circle = round_arena(rec)
     if circle is not None:
         w = h = 2.0 * circle[2] * rec.body_length_m
     if rec.position.shape[-1] == 3:
