@@ -183,14 +183,9 @@ def test_fit_reaches_the_zebrafish_turn_rate_off_the_walls(halves):
     assert _within_mostly(halves[LARGE], "turn_rate_median")
 
 
-@pytest.mark.xfail(strict=True, reason="data limit: wall-following (habitat.wall_distance "
-                   "0.75 BL, weight at its top, 10, glass brake 0.8 s) reaches the whole "
-                   "recording's wall time (0.442 against 0.454, no step held), but fitted "
-                   "on the first 9 s (wall time 0.52) each seed's preset spends 0.59-0.62 "
-                   "near the wall against the second half's 0.39. The halves differ by "
-                   "0.12 of the 0.15 allowed and one preset's simulated wall time varies "
-                   "by 0.04 between seeds: even an exact fit of the first half would pass "
-                   "or fail by the seed")
+# Was a strict xfail (data limit: fitted on the first 9 s, wall time 0.59-0.62 against
+# the second half's 0.39). With the fit's fixed 40 s rounds it is reached on two seeds of
+# three (issue 18).
 def test_fit_reaches_the_small_arena_wall_time_off_the_walls(halves):
     assert _within_mostly(halves[SMALL], "wall_share")
 

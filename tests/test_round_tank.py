@@ -1,6 +1,7 @@
 """Round tanks: a cylinder's walls held, seen, followed and braked for, as a box's are."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -137,7 +138,10 @@ def test_wall_following_keeps_simulated_fish_near_the_round_wall():
     them near that distance from the round glass (median within 1 BL of it, and over a
     BL nearer than with it off), most of the time within 3 BL (far more than off)."""
     tank = cylinder(radius=0.25, height=0.15)
-    p = load_preset("zebrafish").replace("habitat", wall_weight=2.0, wall_brake=0.8)
+    # a fixed zebrafish preset (the shipped one as fitted before round arenas), so that
+    # the check does not move with the shipped fit
+    p = load_preset(Path(__file__).parent / "data" / "zebrafish_before_round_arenas.json"
+                    ).replace("habitat", wall_weight=2.0, wall_brake=0.8)
     cfg = SimConfig(tank=tank, fps=10, n_frames=601, seed=3)
     out = {}
     for wd in (0.0, 2.0):
