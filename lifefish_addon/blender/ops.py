@@ -277,7 +277,8 @@ class LIFEFISH_OT_add_school(Operator):
                                      f"({size:.3g} units long): make the tank bigger or "
                                      "the fish smaller")
             out = _scatter(np.random.default_rng(scene.lifefish.seed), m, half, spacing,
-                           list(taken), self.count)
+                           list(taken), self.count, round_radius=half[0] if tank.round
+                           else None)
             if out is not None:
                 return out
         rng = np.random.default_rng(scene.lifefish.seed)
@@ -290,6 +291,8 @@ class LIFEFISH_OT_add_school(Operator):
                 raise bake.BakeError(f"Volume '{self.volume}' is not a mesh object: "
                                      "choose a closed mesh (or clear Volume)")
             inside = _inside_mesh(vol, m)
+        if tank.round:
+            inside = _within_disc(tank.size[0] / (2 * us) - spacing / 2, inside)
         try:
             local = fill_spots(tank.size / (2 * us), spacing, rng, count=self.count,
                                density_cell=(self.density ** (-1 / 3) / us
@@ -305,13 +308,16 @@ class LIFEFISH_OT_add_school(Operator):
 SCATTER_MAX = 500  # Add School draws up to this many one by one (the placement of old)
 
 
-def _scatter(rng, m, half, spacing, taken, count):
+def _scatter(rng, m, half, spacing, taken, count, round_radius=None):
     """``count`` spots drawn one by one (500 tries each), or None when the tank is too
-    full for that."""
+    full for that; a round tank's spots within ``round_radius`` of its axis."""
     out = []
     for _ in range(count):
         for _try in range(500):
-            p = m[:3, 3] + m[:3, :3] @ rng.uniform(-half, half)
+            local = rng.uniform(-half, half)
+            if round_radius is not None and np.hypot(*local[:2]) > round_radius:
+                continue  # outside the round tank
+            p = m[:3, 3] + m[:3, :3] @ local
             if all(np.linalg.norm(p - q) >= spacing for q in taken):
                 break
         else:
@@ -319,6 +325,14 @@ def _scatter(rng, m, half, spacing, taken, count):
         taken.append(p)
         out.append((p, float(rng.uniform(-math.pi, math.pi))))
     return out
+
+
+def _within_disc(radius: float, inside=None):
+    """points (tank space) -> within ``radius`` of a round tank's axis (and ``inside``)."""
+    def disc(points):
+        ok = np.hypot(points[:, 0], points[:, 1]) <= radius
+        return ok if inside is None else ok & inside(points)
+    return disc
 
 
 def _inside_mesh(vol, tank_matrix):

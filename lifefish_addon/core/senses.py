@@ -44,6 +44,32 @@ def _full(value, shape) -> np.ndarray:
     return np.ascontiguousarray(np.broadcast_to(value, shape), dtype=np.float64)
 
 
+def round_wall(local: np.ndarray, ft: np.ndarray, radius: float, dist: np.ndarray,
+               facing: np.ndarray, sgn: np.ndarray) -> np.ndarray:
+    """The round glass of a cylinder as the walls sense sees a box's face, in place.
+
+    The face ahead is the glass's tangent plane where the heading meets it: at ray
+    length s (|p + s f_h| = R, f_h the forward axis ``ft``'s level part, tank frame),
+    outward normal n = (p + s f_h) / R. Row x of ``dist`` and ``facing`` (3, n)
+    becomes the distance to that plane, s (n . f), and the cosine n . f, with ``sgn``
+    x 1; row y a face never seen (facing 0). A fish heading straight up or down meets
+    no glass (distance R). Returns n's x and y (2, n)."""
+    px, py, fx, fy = local[0], local[1], ft[0], ft[1]
+    a = fx * fx + fy * fy
+    b = px * fx + py * fy
+    room = maximum(radius * radius - (px * px + py * py), 0.0)
+    root = np.sqrt(b * b + a * room)
+    level = a > 1e-12
+    s = np.where(level, (root - b) / np.where(level, a, 1.0), 0.0)
+    normal = np.stack([px + s * fx, py + s * fy]) / radius
+    cos = np.where(level, root / radius, 0.0)  # n . f = (b + a s) / R
+    dist[0] = np.where(level, s * cos, radius)
+    dist[1] = radius
+    facing[0], facing[1] = cos, 0.0
+    sgn[:2] = 1.0
+    return normal
+
+
 class Senses:
     """The senses of N fish: view range, field of view, and the world they look at."""
 
@@ -112,6 +138,7 @@ class Senses:
         self.not_follow3 = np.ascontiguousarray(np.broadcast_to(~(pref > 0), (3, n)))
         self.all_follow = bool(np.all(pref > 0))
         self.trig3 = np.empty((3, n))
+        self.round, self.radius = config.tank.round, config.tank.radius
 
     def _trigger(self, facing: np.ndarray) -> np.ndarray:
         """``habitat.wall_trigger`` for the three faces ahead (3, n), into a buffer."""
@@ -136,6 +163,8 @@ class Senses:
         multiply(sgn, s.local, out=dist)
         subtract(self.half3, dist, out=dist)
         absolute(ft, out=facing)
+        if self.round:  # the round glass in rows x and y (see round_wall)
+            self.normal_xy = round_wall(s.local, ft, self.radius, dist, facing, sgn)
         if self.follow_on:  # a wall-follower turns away later (habitat.wall_trigger)
             less(dist, self._trigger(facing), out=seen)
         else:
@@ -154,6 +183,8 @@ class Senses:
         tmp3 *= sgn
         if self.follow_on:  # a wall-follower turns from the glass nearly level
             tmp3[2] += self.level * ft[2]
+        if self.round:  # the outward normal's x and y, as sgn is the box's
+            tmp3[:2] = tmp3[0] * self.normal_xy
         subtract(s.fwd, tmp3 if self.aligned else self.R @ tmp3, out=self.steer)
         return any_wall, self.steer
 
