@@ -19,7 +19,8 @@ from typing import Any
 
 import numpy as np
 
-MODULE_NAMES: tuple[str, ...] = ("accelerate", "glide", "cruise", "brake")
+from .params import MODULES as MODULE_NAMES
+
 MODE_NAMES: tuple[str, ...] = ("free", "target")
 LEVEL_PITCH_DEG: float = 30.0
 SLOPE_BINS: int = 20

@@ -27,11 +27,10 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from . import analysis
-from .params import GROUPS, FishParams
+from .params import ACCELERATE, BRAKE, CRUISE, GLIDE, GROUPS, FishParams
 from .simulate import SimConfig, Tank, simulate
 from .tracks import Recording
 
-ACCELERATE, GLIDE, CRUISE, BRAKE = range(4)
 SMOOTH_S = 0.15  # moving average of the acceleration before labelling
 CRUISE_SIGMA = 0.25  # |a| below this x robust std: cruise
 BRAKE_SIGMA = 1.0  # a below -this x robust std: brake (between: glide)

@@ -14,8 +14,10 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-MODULES = ("accelerate", "glide", "cruise", "brake")
-MODES = ("free", "target")
+MODULES = ("accelerate", "glide", "cruise", "brake")  # the four motion modules
+MODES = ("free", "target")  # swimming modes: free, or oriented to a target
+ACCELERATE, GLIDE, CRUISE, BRAKE = range(len(MODULES))  # their codes, the only definition
+FREE, TARGET = range(len(MODES))
 MAX_PRESET_BYTES = 256 * 1024
 
 

@@ -12,12 +12,10 @@ import math
 import numpy as np
 
 from . import rng
-from .params import ParamError
+from .params import ACCELERATE, BRAKE, CRUISE, FREE, GLIDE, TARGET, ParamError  # noqa: F401
 from .traits import DEG
 from .world import Tank
 
-ACCELERATE, GLIDE, CRUISE, BRAKE = range(4)  # the four motion modules
-FREE, TARGET = range(2)  # swimming modes: free, or oriented to a target
 FLEEING = 0.05  # fear above which a fish flees (and brakes for nothing)
 # Rows of X: yaw, pitch, fin phase, position (3), speed, turn rates (yaw, pitch) and fear
 # are interpolated between steps when sampled (so every channel is sampled alike at any
