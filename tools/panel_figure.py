@@ -311,8 +311,12 @@ def _draw_item(ax, kind, label, value, x, y, w):
         return
     split = x + 0.5 * w
     ax.text(split - 8, mid, label, color=DIM, ha="right", va="center", fontsize=7.5)
-    if kind == "check":
-        _box(ax, split, fy + 1, fh - 2, fh - 2, FIELD, 2)
+    if kind == "check":  # ticked where its default is True, as Blender draws it
+        ticked = value == "True"
+        _box(ax, split, fy + 1, fh - 2, fh - 2, "#4772b3" if ticked else FIELD, 2)
+        if ticked:
+            ax.text(split + (fh - 2) / 2, mid, "v", color=TEXT, ha="center", va="center",
+                    fontsize=7)
         return
     _box(ax, split, fy, x + w - split, fh, EMPTY if kind in ("pointer", "text") else FIELD)
     ax.text(split + 8, mid, value, color=TEXT, va="center", fontsize=8)
