@@ -102,7 +102,10 @@ def test_ctrl_c_ends_the_fit_with_one_line_and_no_preset(tmp_path):
     proc = subprocess.Popen(
         [sys.executable, "-m", "lifefish_addon", "fit", str(npy), "--out", str(out),
          "--fps", str(FPS), "--body-length", str(BL), "--body-length-m", str(BL)],
-        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        # as from a terminal: a job started in the background inherits SIGINT ignored,
+        # and Python then leaves it ignored (no KeyboardInterrupt to test)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         err = _read_until(proc, proc.stderr, b"fit [", timeout=240)
         assert b"fit [" in err, err

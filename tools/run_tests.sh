@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Set up and run the test suite, in two tiers.
 #   bash tools/run_tests.sh            the full tier (what .ci/run runs): ruff; the core
-#                                      without bpy, slow validations included, twice (the
-#                                      second with numpy's AVX-512 kernels off); the bpy suite
+#                                      without bpy, slow validations included, then again
+#                                      with numpy's AVX-512 kernels off; the bpy suite
 #                                      on 5.0.1, 4.5 LTS and 4.2 LTS; a light check (install
 #                                      the built zip, open the sample, bake, re-bake, clear)
 #                                      on every minor line the manifest claims, 4.2 to 5.0
@@ -63,11 +63,13 @@ if [ ${#QUICK[@]} -eq 0 ]; then
   # numpy picks its SIMD kernels at run time: with the AVX-512 ones off, an AVX-512
   # machine computes as an AVX2-only one does (other last bits). The suite must pass on
   # both with the same references (on an AVX2-only machine this pass repeats the first).
+  # The slow validations (the fits, 20 minutes) are left to the first pass here.
   echo "== core again, numpy's AVX-512 kernels off ($((SECONDS - T0)) s so far)"
   NPY_DISABLE_CPU_FEATURES="AVX512F AVX512CD AVX512VL AVX512BW AVX512DQ AVX512_KNL \
 AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR X86_V4" \
   LIFEFISH_REQUIRE_EXTRAS="matplotlib scikit-learn recordings" \
-    "$VENVS/.venv-core/bin/python" -m pytest -q -p no:cacheprovider --ignore=tests/blender "$@"
+    "$VENVS/.venv-core/bin/python" -m pytest -q -p no:cacheprovider --ignore=tests/blender \
+    -m "not slow" "$@"
 fi
 
 for v in $BPY_VERSIONS; do
