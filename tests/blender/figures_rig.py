@@ -30,15 +30,8 @@ ROWS = [  # label, Fish settings, bone roll (deg), body length (m)
 @pytest.mark.parametrize("row", ROWS, ids=[r[0] for r in ROWS])
 def test_row(lf, row):
     label, settings, roll, length = row
-    scenes.short_range(end=120)
-    obj, _parent, _tank = rigs.animator_rig(roll_degrees=roll)
-    obj.lifefish.params.fin.body_length = length
-    for k, v in settings.items():
-        setattr(obj.lifefish, k, v)
-    bpy.context.view_layer.update()
-    result = lf.bake.bake(bpy.context.scene)
+    obj, _result, said = rigs.bake_rig(lf, 120, roll, length, **settings)
     median, p95, tilt, swing = rigs.figures(obj)
-    said = [w for w in result.warnings if w.startswith("Fish '")]
     print(f"\nROW | {label} | {median:.1f} | {p95:.1f} | {tilt:.1f} | {swing:.0f} | "
           f"{' / '.join(said) or '-'}")
 

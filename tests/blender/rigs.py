@@ -103,3 +103,16 @@ def figures(obj, forward=(0.0, 1.0, 0.0), up=(0.0, 0.0, 1.0)):
     tilt = math.degrees(math.acos(min(1.0, abs(float(normal @ up)))))
     swing = np.degrees(np.ptp(np.arctan2(tips @ np.cross(up, forward), -tips @ forward)))
     return float(np.median(ang)), float(np.percentile(ang, 95)), tilt, float(swing)
+
+
+def bake_rig(lf, frames: int, roll=0.0, body_length=WORLD_LENGTH, **settings):
+    """Bake the animator's rig over ``frames`` with these Fish settings; returns (rig,
+    the bake's result, the warnings about the rig)."""
+    scenes.short_range(end=frames)
+    obj, _parent, _tank = animator_rig(roll_degrees=roll)
+    obj.lifefish.params.fin.body_length = body_length
+    for k, v in settings.items():
+        setattr(obj.lifefish, k, v)
+    bpy.context.view_layer.update()
+    result = lf.bake.bake(bpy.context.scene)
+    return obj, result, [w for w in result.warnings if w.startswith("Fish '")]

@@ -16,14 +16,8 @@ FRAMES = 72  # 3 s at 24 fps
 
 def bake_rig(lf, roll=0.0, body_length=rigs.WORLD_LENGTH, **settings):
     """Bake the animator's rig with these Fish settings; returns (rig, rig warnings)."""
-    scenes.short_range(end=FRAMES)
-    obj, _parent, _tank = rigs.animator_rig(roll_degrees=roll)
-    obj.lifefish.params.fin.body_length = body_length
-    for k, v in settings.items():
-        setattr(obj.lifefish, k, v)
-    bpy.context.view_layer.update()
-    result = lf.bake.bake(bpy.context.scene)
-    return obj, [w for w in result.warnings if w.startswith("Fish '")]
+    obj, _result, warnings = rigs.bake_rig(lf, FRAMES, roll, body_length, **settings)
+    return obj, warnings
 
 
 def test_auto_reads_the_rig_right(lf):
