@@ -125,23 +125,24 @@ def baked(installed, tmp_path_factory):
     return path, _motion(_original)
 
 
+# format -> Blender's own exporter and importer operators
+OPERATORS = {"fbx": ("export_scene.fbx", "import_scene.fbx"),
+             "gltf": ("export_scene.gltf", "import_scene.gltf"),
+             "usd": ("wm.usd_export", "wm.usd_import")}
+
+
+def _operator(name: str):
+    group, op = name.split(".")
+    return getattr(getattr(bpy.ops, group), op)
+
+
 def _export(fmt: str, path, settings: dict) -> None:
-    if fmt == "fbx":
-        bpy.ops.export_scene.fbx(filepath=str(path), **settings)
-    elif fmt == "gltf":
-        bpy.ops.export_scene.gltf(filepath=str(path), **settings)
-    else:
-        bpy.ops.wm.usd_export(filepath=str(path), **settings)
+    _operator(OPERATORS[fmt][0])(filepath=str(path), **settings)
 
 
 def _import(fmt: str, path, settings: dict) -> None:
     bpy.ops.wm.read_factory_settings(use_empty=True)
-    if fmt == "fbx":
-        bpy.ops.import_scene.fbx(filepath=str(path), **settings)
-    elif fmt == "gltf":
-        bpy.ops.import_scene.gltf(filepath=str(path), **settings)
-    else:
-        bpy.ops.wm.usd_import(filepath=str(path), **settings)
+    _operator(OPERATORS[fmt][1])(filepath=str(path), **settings)
 
 
 def _angle(q1, q2) -> float:
