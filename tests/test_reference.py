@@ -82,9 +82,9 @@ def test_exact_channels_and_counters_are_judged_as_stated():
 # numpy picks its SIMD kernels at run time; NPY_DISABLE_CPU_FEATURES switches the AVX-512
 # ones off, so an AVX-512 machine runs the kernels of an AVX2-only one (the bits differ:
 # world's fin_phase by 4e-14). On an AVX2-only machine the variable changes nothing.
-# The names of numpy 1.26 and 2.4 both (a name a release does not know is ignored).
-AVX512 = ("AVX512F AVX512CD AVX512VL AVX512BW AVX512DQ AVX512_KNL AVX512_KNM AVX512_SKX "
-          "AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR X86_V4")
+# The names of numpy 1.26 and 2.4 both (a name a release does not know is ignored); the
+# same file sets tools/run_tests.sh's second core pass.
+AVX512 = (rc.ROOT / "tests" / "data" / "avx512_kernels.txt").read_text().strip()
 
 
 _AVX_RUN = """

@@ -65,8 +65,7 @@ if [ ${#QUICK[@]} -eq 0 ]; then
   # both with the same references (on an AVX2-only machine this pass repeats the first).
   # The slow validations (the fits, 20 minutes) are left to the first pass here.
   echo "== core again, numpy's AVX-512 kernels off ($((SECONDS - T0)) s so far)"
-  NPY_DISABLE_CPU_FEATURES="AVX512F AVX512CD AVX512VL AVX512BW AVX512DQ AVX512_KNL \
-AVX512_KNM AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR X86_V4" \
+  NPY_DISABLE_CPU_FEATURES="$(cat tests/data/avx512_kernels.txt)" \
   LIFEFISH_REQUIRE_EXTRAS="matplotlib scikit-learn recordings" \
     "$VENVS/.venv-core/bin/python" -m pytest -q -p no:cacheprovider --ignore=tests/blender \
     -m "not slow" "$@"
