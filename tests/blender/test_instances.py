@@ -313,3 +313,54 @@ def test_add_school_at_a_density_inside_a_volume(lf):
     with pytest.raises(RuntimeError, match="lower the density"):  # too dense: refused
         bpy.ops.lifefish.add_school(density=1e6)
     assert len(_fish_positions()) == len(new) + 1  # ... and nothing added
+
+
+def _world_bodies(heroes, school_name, frame):
+    """Every fish's (position, forward) in world space at ``frame``: the heroes from their
+    keys, the crowd from the school's evaluated instances (in crowd order)."""
+    bpy.context.scene.frame_set(frame)
+    hero = [np.array(o.matrix_world) for o in heroes]
+    got = instances_at(frame, school_name)
+    crowd = [got[i][0] for i in range(len(got))]
+    m = np.array(hero + crowd)
+    fwd = m[:, :3, 0] / np.linalg.norm(m[:, :3, 0], axis=1, keepdims=True)  # rigs face +X
+    return m[:, :3, 3], fwd
+
+
+@pytest.mark.slow
+def test_a_hundred_heroes_and_a_thousand_instanced_never_intersect(lf):
+    """Issue 20: 100 keyed heroes and 1000 instanced fish from one bake; measured on what
+    Blender draws (keys and instances), no body enters another, heroes and crowd alike."""
+    from lifefish_addon.core import collision
+
+    scenes.short_range(end=24)
+    scenes.tank(half=(0.5, 0.3, 0.25), location=(0, 0, 0.25))
+    tmpl = scenes.armature_fish("Fish", location=(0, 0, 0.25), length=0.03)
+    scenes.load_preset(lf, tmpl, "neon_tetra")
+    bpy.context.view_layer.objects.active = tmpl
+    assert bpy.ops.lifefish.add_school(count=1099) == {"FINISHED"}
+    fish = sorted((o for o in bpy.data.objects if o.lifefish.enabled), key=lambda o: o.name)
+    for k, o in enumerate(fish):
+        o.lifefish.bake_as = "KEYS" if k < 100 else "INSTANCE"
+    p, res = simulated(lf, fish)
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    (school,) = school_objects()
+    heroes = [j.obj for j in p.jobs if j.obj.lifefish.bake_as == "KEYS"]
+    order = [k for k, j in enumerate(p.jobs) if j.obj.lifefish.bake_as == "KEYS"] + \
+        [k for k, j in enumerate(p.jobs) if j.obj.lifefish.bake_as != "KEYS"]
+    assert len(heroes) == 100 and len(order) == 1100
+    length = res.body_length[order]
+    thick = np.array([p.jobs[k].params.collision.thickness for k in order])
+    assert thick.min() > 0.0
+    closest = []
+    for f in range(1, 25):
+        pos, fwd = _world_bodies(heroes, school.name, f)
+        assert np.abs(pos - res.position[f - 1, order]).max() < 1e-4  # what was simulated
+        i, j, gap = collision.intersecting(pos, fwd, length, thick)
+        assert gap.size == 0 or gap.min() > -1e-5, (f, i[:5], j[:5], gap.min())
+        a, b, r = collision.capsules(pos, fwd, length, thick)
+        hi, cj = np.meshgrid(np.arange(100), np.arange(100, 1100), indexing="ij")
+        g, _, _ = collision.gaps(a, b, r, hi.ravel(), cj.ravel())
+        closest.append(g.min())
+    # heroes swim among the crowd: a hero passes within half a body length of a crowd fish
+    assert min(closest) < 0.5 * length.mean()
