@@ -6,8 +6,9 @@
 #                                      on 5.0.1, 4.5 LTS and 4.2 LTS; a light check (install
 #                                      the built zip, open the sample, bake, re-bake, clear)
 #                                      on every minor line the manifest claims, 4.2 to 5.0
-#   bash tools/run_tests.sh --quick    for working in: ruff, the core and the bpy 5.0.1
-#                                      suite without the tests marked slow (-m "not slow")
+#   bash tools/run_tests.sh --quick    for working in: ruff, then the core and the bpy 5.0.1
+#                                      suite side by side, without the tests marked slow
+#                                      (-m "not slow": validations, renders, fits, reefs)
 # Extra arguments go to pytest. Environment:
 #   LIFEFISH_BPY="5.0.1 4.5.17 4.2.23"  lines that run the whole bpy suite
 #   LIFEFISH_LIGHT="4.4.0 4.3.0"        lines that run the light check only (empty: none)
@@ -57,8 +58,19 @@ echo "== core (numpy, no bpy)"
 venv "$VENVS/.venv-core" "numpy-$NUMPY_CORE pytest-* hypothesis-* matplotlib-* ruff-* scikit_learn-*" \
   "numpy==$NUMPY_CORE" pytest hypothesis matplotlib ruff scikit-learn
 "$VENVS/.venv-core/bin/ruff" check .
-LIFEFISH_REQUIRE_EXTRAS="matplotlib scikit-learn recordings" \
-  "$VENVS/.venv-core/bin/python" -m pytest -q --ignore=tests/blender "${QUICK[@]}" "$@"
+core() {
+  LIFEFISH_REQUIRE_EXTRAS="matplotlib scikit-learn recordings" \
+    "$VENVS/.venv-core/bin/python" -m pytest -q --ignore=tests/blender "${QUICK[@]}" "$@"
+}
+if [ ${#QUICK[@]} -gt 0 ]; then
+  # Quick: the core runs beside the bpy line (one process per core); its report follows.
+  CORE_LOG=$(mktemp)
+  core "$@" >"$CORE_LOG" 2>&1 &
+  CORE_PID=$!
+  trap 'kill "$CORE_PID" 2>/dev/null || true; rm -f "$CORE_LOG"' EXIT  # a bpy failure ends both
+else
+  core "$@"
+fi
 if [ ${#QUICK[@]} -eq 0 ]; then
   # numpy picks its SIMD kernels at run time: with the AVX-512 ones off, an AVX-512
   # machine computes as an AVX2-only one does (other last bits). The suite must pass on
@@ -81,6 +93,15 @@ for v in $BPY_VERSIONS; do
   LIFEFISH_REQUIRE_EXTRAS="matplotlib recordings" "$d/bin/python" -m pytest -q -m "${MARK_BPY}" "$@"
   [ ${#QUICK[@]} -gt 0 ] || "$d/bin/python" tools/light_check.py
 done
+
+if [ ${#QUICK[@]} -gt 0 ]; then
+  echo "== core (run beside the bpy line)"
+  CORE_RC=0
+  wait "$CORE_PID" || CORE_RC=$?
+  cat "$CORE_LOG"
+  rm -f "$CORE_LOG"
+  [ "$CORE_RC" -eq 0 ] || { echo "== the core failed"; exit "$CORE_RC"; }
+fi
 
 for v in $LIGHT_VERSIONS; do
   echo "== bpy $v: the light check ($((SECONDS - T0)) s so far)"

@@ -81,6 +81,7 @@ def test_bake_prints_a_summary_not_a_dict(tmp_path):
     assert all(x.startswith("  warning: ") for x in run.stdout.strip().splitlines()[1:])
 
 
+@pytest.mark.slow  # three renders: the full tier, not --quick
 def test_render_writes_stills_sheet_and_clip_with_blenders_output_in_a_log(tmp_path):
     baked = tmp_path / "baked.blend"
     assert run_cli(tmp_path, "bake", SAMPLE, "--out", baked).returncode == 0

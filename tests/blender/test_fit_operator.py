@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
+pytestmark = pytest.mark.slow  # renders and fits: the full tier, not --quick
 
 import scenes  # noqa: E402
 

@@ -156,6 +156,7 @@ def _render(path):
         bpy.data.images.remove(img)
 
 
+@pytest.mark.slow  # two renders each: the full tier, not --quick
 @pytest.mark.parametrize("engine", ["CYCLES", "EEVEE"])
 def test_renders_the_same_without_the_addon(lf, tmp_path, engine):
     fish = school_scene(lf, length=0.15)
@@ -281,6 +282,7 @@ def _fish_positions():
                      if o.lifefish.enabled])
 
 
+@pytest.mark.slow  # 3000 objects: the full tier, not --quick
 def test_add_school_fills_thousands_without_a_cap(lf):
     scenes.tank(half=(1.0, 0.5, 0.5), location=(0, 0, 0.5))
     tmpl = scenes.armature_fish("Fish", location=(0, 0, 0.5), length=0.03)

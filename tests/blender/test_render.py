@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 bpy = pytest.importorskip("bpy")
+pytestmark = pytest.mark.slow  # renders and fits: the full tier, not --quick
 
 import scenes  # noqa: E402
 from blender_env import enable_addon  # noqa: E402
