@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import threading
 import time
 from dataclasses import dataclass, field
 
@@ -50,6 +49,7 @@ from .fish import (
     read_models,
     resolve_axes,
 )
+from .worker import Worker
 from .world import (
     MAX_SDF_CELLS,
     SDF_SPACING,
@@ -436,72 +436,64 @@ def _shares(p: Plan, plan_seconds: float) -> tuple[float, float]:
 
 
 def bake(scene, objects=None, *, progress=None) -> BakeResult:
-    """Bake ``objects`` (default: every enabled fish of the scene), synchronously.
+    """Bake ``objects`` (default: every enabled fish of the scene), synchronously: the
+    modal operator's job (``BakeJob``), run in the caller's thread.
 
     ``progress(fraction)`` is called along the way; returning False cancels (raises
     ``SimCancelled``) and leaves the scene as it was.
     """
-    t0 = time.perf_counter()
-    if objects is None:
-        objects, warnings = collect(scene)
-    else:
-        objects, warnings = list(objects), []
-    p = plan(scene, objects)
-    plan_share, sim_share = _shares(p, time.perf_counter() - t0)
-    if progress is not None and progress(plan_share) is False:
+    job = BakeJob(scene, objects, progress=progress)
+    if job.cancelled:
         raise SimCancelled("bake cancelled")
-    sim_progress = None if progress is None else \
-        (lambda f: progress(plan_share + sim_share * f))
-    res = simulate_plan(p, sim_progress)
-    chans = map_channels(p, res)
-    done = plan_share + sim_share
-    made = []
-    kp, kc = keyed_part(p, chans)
-    w = Writer(kp, kc)
-    try:
-        while not w.finished:
-            f = w.step(0.1 if progress is not None else None)
-            if progress is not None and progress(done + (1 - done) * f) is False:
-                raise SimCancelled("bake cancelled while writing keys")
-        made = instances.write(p, res, p.instanced) if p.instanced else []
-    except BaseException:
-        w.rollback()
-        raise
-    w.commit()
-    return _result(p, res, warnings, t0, made)
+    job.start(threaded=False)
+    while job.update(None if progress is None else 0.1) in ("simulating", "writing"):
+        pass
+    if job.state == "done":
+        return job.result
+    if job.error is not None:
+        raise job.error
+    raise SimCancelled("bake cancelled while writing keys")
 
 
-class BakeJob:
-    """A bake for the modal operator: plan now, simulate in a thread, write in chunks.
+class BakeJob(Worker):
+    """A bake: plan now, simulate (in a thread for the modal operator), write in chunks.
 
     The simulation is pure numpy and touches no bpy data, so it runs in a worker thread
     while the operator keeps the interface alive; ``cancel`` makes its progress callback
     return False (``SimCancelled``). Keys are written on the main thread by ``update``,
     a time budget at a time, all or nothing: a cancel while writing rolls back.
+    ``progress(fraction)``, if given, is told each step and cancels by returning False.
     """
 
-    def __init__(self, scene, objects=None, warnings=()):
+    name = "LifeFish bake"
+
+    def __init__(self, scene, objects=None, warnings=(), progress=None):
+        super().__init__()
         self.t0 = time.perf_counter()
         if objects is None:
             objects, found = collect(scene)
             warnings = [*warnings, *found]
         self.warnings = list(warnings)
+        self._watch = progress
         self.plan = plan(scene, list(objects))
         self.plan_share, self.sim_share = _shares(self.plan, time.perf_counter() - self.t0)
-        self.fraction = self.plan_share
         self.state = "planned"
         self.result: BakeResult | None = None
         self.error: BaseException | None = None
-        self._cancel = threading.Event()
         self._res = self._chans = None
         self._writer: Writer | None = None
-        self._thread: threading.Thread | None = None
+        self._tell(self.plan_share)
+
+    def _tell(self, fraction: float) -> None:
+        self.fraction = fraction
+        if self._watch is not None and self._watch(fraction) is False:
+            self.cancel()
 
     def _progress(self, f: float) -> bool:
-        self.fraction = self.plan_share + self.sim_share * f
-        return not self._cancel.is_set()
+        self._tell(self.plan_share + self.sim_share * f)
+        return not self.cancelled
 
-    def _run(self) -> None:
+    def run(self) -> None:
         try:
             self._res = simulate_plan(self.plan, self._progress)
             self._chans = map_channels(self.plan, self._res)
@@ -510,60 +502,48 @@ class BakeJob:
 
     def start(self, threaded: bool = True) -> None:
         self.state = "simulating"
-        if threaded:
-            self._thread = threading.Thread(target=self._run, name="LifeFish bake",
-                                            daemon=True)
-            self._thread.start()
-        else:
-            self._run()
+        super().start(threaded)
 
-    def cancel(self) -> None:
-        self._cancel.set()
-
-    @property
-    def cancelled(self) -> bool:
-        return self._cancel.is_set()
-
-    def wait(self, timeout: float | None = None) -> None:
-        if self._thread is not None:
-            self._thread.join(timeout)
-
-    def update(self, budget: float = 0.05) -> str:
+    def update(self, budget: float | None = 0.05) -> str:
         """Advance: 'simulating', 'writing', then 'done', 'cancelled' or 'failed'.
 
-        'failed' leaves the error in ``error`` (the scene unchanged).
+        'failed' leaves the error in ``error`` (the scene unchanged). ``budget`` is the
+        seconds of key writing in this call (None: all of it).
         """
-
-        if self.state in ("done", "cancelled", "failed"):
-            return self.state
-        if self._thread is not None and self._thread.is_alive():
+        if self.state in ("done", "cancelled", "failed") or self.running:
             return self.state
         if self.error is not None:
             self.state = "cancelled" if isinstance(self.error, SimCancelled) else "failed"
             return self.state
-        if self.cancelled:
+        if not self.cancelled:
+            try:
+                if self._writer is None:
+                    self._writer = Writer(*keyed_part(self.plan, self._chans))
+                    self.state = "writing"
+                f = self._writer.step(budget)
+            except BaseException as e:
+                return self._failed(e)
+            done = self.plan_share + self.sim_share
+            self._tell(done + (1 - done) * f)
+        if self.cancelled:  # nothing stays
             if self._writer is not None:
                 self._writer.rollback()
             self.state = "cancelled"
-            return self.state
-        try:
-            if self._writer is None:
-                self._writer = Writer(*keyed_part(self.plan, self._chans))
-                self.state = "writing"
-            f = self._writer.step(budget)
-            made = []
-            if self._writer.finished and self.plan.instanced:
-                made = instances.write(self.plan, self._res, self.plan.instanced)
-        except BaseException as e:
-            self._writer.rollback()
-            self.error, self.state = e, "failed"
-            return self.state
-        done = self.plan_share + self.sim_share
-        self.fraction = done + (1 - done) * f
-        if self._writer.finished:
+        elif self._writer.finished:
+            try:
+                made = instances.write(self.plan, self._res, self.plan.instanced) \
+                    if self.plan.instanced else []
+            except BaseException as e:
+                return self._failed(e)
             self._writer.commit()
             self.result = _result(self.plan, self._res, self.warnings, self.t0, made)
             self.state = "done"
+        return self.state
+
+    def _failed(self, e: BaseException) -> str:
+        if self._writer is not None:
+            self._writer.rollback()
+        self.error, self.state = e, "failed"
         return self.state
 
     def abort(self) -> None:

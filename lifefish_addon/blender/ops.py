@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import threading
 import traceback
 from pathlib import Path
 
@@ -20,6 +19,7 @@ from ..core.simulate import SimCancelled
 from ..core.tracks import TrackError, load_tracks
 from . import bake, instances, presets
 from .props import set_params
+from .worker import Worker
 
 
 def _fish_targets(context) -> list:
@@ -487,47 +487,29 @@ class LIFEFISH_OT_preset_remove(Operator):
         return {"FINISHED"}
 
 
-class FitJob:
+class FitJob(Worker):
     """A fit in a worker thread (pure numpy, no bpy data); ``cancel`` stops it unsaved."""
 
+    name = "LifeFish fit"
+
     def __init__(self, rec, base, seed: int, rounds: int, name: str):
+        super().__init__()
         self.args = (rec, base, seed, rounds, name)
         self.fraction, self.note = 0.0, ""
         self.result = self.error = None
-        self._cancel = threading.Event()
-        self._thread: threading.Thread | None = None
 
     def _progress(self, fraction: float, note: str) -> bool:
         self.fraction, self.note = fraction, note
-        return not self._cancel.is_set()
+        return not self.cancelled
 
     def run(self) -> None:
-
         rec, base, seed, rounds, name = self.args
         try:
             result = fit(rec, base, seed=seed, rounds=rounds, name=name,
                          progress=self._progress)
-            self.result = None if self._cancel.is_set() else result
+            self.result = None if self.cancelled else result
         except Exception as e:  # handed to the main thread
             self.error = e
-
-    def start(self, threaded: bool = True) -> None:
-        if not threaded:
-            self.run()
-            return
-        self._thread = threading.Thread(target=self.run, name="LifeFish fit", daemon=True)
-        self._thread.start()
-
-    def cancel(self) -> None:
-        self._cancel.set()
-
-    def wait(self, timeout: float | None = None) -> None:
-        if self._thread is not None:
-            self._thread.join(timeout)
-
-    @property
-    def running(self) -> bool:
-        return self._thread is not None and self._thread.is_alive()
 
 
 class LIFEFISH_OT_fit_preset(_NeedsFish, _TimerModal, Operator):
