@@ -60,7 +60,7 @@ class Actuator:
         self.half2 = _full((tank.size[:2] / 2.0)[:, None], (2, n))
         self.gap2 = np.empty((2, n))
         self.half_len2, self.out2 = _full(0.5 * self.length, (2, n)), np.empty((2, n))
-        self.aligned = bool(np.array_equal(tank.matrix[:3, :3], np.eye(3)))
+        self.aligned = tank.aligned
         self.round, self.radius = tank.round, tank.radius
         self.posture_bias = P["posture_bias"]  # deg per deg: the same factor in radians
         self.force, self.boost = P["force"], P["boost"] - 1.0

@@ -29,9 +29,7 @@ class Constraints:
                  n: int) -> None:
         tank = config.tank
         half = tank.size / 2.0
-        self.R = tank.matrix[:3, :3]
-        self.RT = np.ascontiguousarray(self.R.T)
-        self.aligned = bool(np.array_equal(self.R, np.eye(3)))
+        self.R, self.RT, self.aligned = tank.rotation, tank.inverse, tank.aligned
         self.c3 = np.ascontiguousarray(np.broadcast_to(tank.matrix[:3, 3][:, None], (3, n)))
         self.lim3 = np.ascontiguousarray((half[None, :] - margin[:, None]).T)  # (3, n)
         self.neg_lim3 = -self.lim3

@@ -68,7 +68,7 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def _local(tank: Box, pos: np.ndarray, fwd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Positions and forward axes (n, 3) in the tank frame."""
-    R = tank.matrix[:3, :3]
+    R = tank.rotation
     return (pos - tank.matrix[:3, 3]) @ R, fwd @ R
 
 
@@ -126,7 +126,7 @@ def wall_following(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndarr
     inward[np.arange(len(pos)), k] = 0.0
     heading[:, :2] += inward[:, 2:] - inward[:, :2]
     engaged = (pref > 0) & (delta < np.maximum(view_range, 2.0 * pref))
-    return _unit(heading) @ tank.matrix[:3, :3].T, weight * engaged
+    return _unit(heading) @ tank.inverse, weight * engaged
 
 
 def _round_following(tank: Box, local: np.ndarray, f: np.ndarray, length: np.ndarray,
@@ -138,7 +138,7 @@ def _round_following(tank: Box, local: np.ndarray, f: np.ndarray, length: np.nda
     pref = wall_distance * length
     heading = hold_distance(f, -out, delta, pref, np.maximum(pref, length))
     engaged = (pref > 0) & (delta < np.maximum(view_range, 2.0 * pref))
-    return heading @ tank.matrix[:3, :3].T, weight * engaged
+    return heading @ tank.inverse, weight * engaged
 
 
 def wall_trigger(view_range: np.ndarray, wall_distance: np.ndarray, length: np.ndarray,
@@ -201,7 +201,7 @@ def depth_band(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndarray,
     above = np.maximum(share - centre - width / 2.0, 0.0)
     c = np.clip((below - above) * height / length, -1.0, 1.0)
     heading = _unit(_horizontal(f) + c[:, None] * np.array([0.0, 0.0, 1.0]))
-    return heading @ tank.matrix[:3, :3].T, weight * np.abs(c) * (width > 0)
+    return heading @ tank.inverse, weight * np.abs(c) * (width > 0)
 
 
 def bottom_affinity(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndarray,
@@ -215,7 +215,7 @@ def bottom_affinity(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndar
     above = local[:, 2] + tank.size[2] / 2.0
     c = np.clip((above - length) / length, -1.0, 1.0)
     heading = _unit(_horizontal(f) - c[:, None] * np.array([0.0, 0.0, 1.0]))
-    return heading @ tank.matrix[:3, :3].T, np.array(affinity, dtype=float)
+    return heading @ tank.inverse, np.array(affinity, dtype=float)
 
 
 def cover_affinity(obstacles: Distances, pos: np.ndarray, fwd: np.ndarray,

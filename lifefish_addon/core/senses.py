@@ -76,9 +76,7 @@ class Senses:
     def __init__(self, P: dict, config: SimConfig, n: int) -> None:
         tank = config.tank
         self.P = P
-        self.R = tank.matrix[:3, :3]
-        self.RT = np.ascontiguousarray(self.R.T)
-        self.aligned = bool(np.array_equal(self.R, np.eye(3)))
+        self.R, self.RT, self.aligned = tank.rotation, tank.inverse, tank.aligned
         self.view = P["view_range"]
         self.cos_half_fov = cos(minimum(P["fov"], 360.0) * DEG / 2.0)
         self.see_all = P["fov"] >= 360.0

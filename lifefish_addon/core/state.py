@@ -109,7 +109,7 @@ def _start_pose(keys, tank: Tank, margin, initial_position, initial_yaw, initial
     """Start positions, headings and pitches: the given ones (checked) or drawn per fish."""
     n = len(keys)
     lim = tank.size / 2.0 - margin[:, None]
-    R, centre = tank.matrix[:3, :3], tank.matrix[:3, 3]
+    R, centre = tank.rotation, tank.matrix[:3, 3]
     if initial_position is None:
         u3 = np.stack([rng.symmetric(keys, _INIT_COUNTER, k) for k in range(3)], axis=1)
         if tank.round:  # the square of draws mapped onto the disc, radius by radius

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -59,6 +60,21 @@ class Tank:
     @property
     def round(self) -> bool:
         return self.shape == "cylinder"
+
+    @cached_property
+    def rotation(self) -> np.ndarray:
+        """R (3, 3): tank axes in world space (tank to world)."""
+        return np.ascontiguousarray(self.matrix[:3, :3])
+
+    @cached_property
+    def inverse(self) -> np.ndarray:
+        """R^T (3, 3): world directions into the tank frame."""
+        return np.ascontiguousarray(self.rotation.T)
+
+    @cached_property
+    def aligned(self) -> bool:
+        """Whether the tank's axes are the world's (R = I: every rotation is skipped)."""
+        return bool(np.array_equal(self.rotation, np.eye(3)))
 
     @property
     def radius(self) -> float:
@@ -115,7 +131,7 @@ class Tank:
 
     def to_local(self, world: np.ndarray) -> np.ndarray:
         """World points (..., 3) into tank coordinates."""
-        return (world - self.matrix[:3, 3]) @ self.matrix[:3, :3]
+        return (world - self.matrix[:3, 3]) @ self.rotation
 
 
 def clamp_round(local: np.ndarray, r_lim, z_lim) -> np.ndarray:
