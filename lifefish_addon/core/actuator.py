@@ -86,9 +86,12 @@ class Actuator:
         self.g_speed, self.g_pitch, self.g_yaw = np.zeros(n), np.zeros(n), np.zeros(n)
         self.d_speed, self.d_w = np.zeros(n), np.zeros((2, n))  # this step's force's change
         self.tgt = np.zeros(n, dtype=bool)
-        self.OFF, self.trig = np.empty((2, n)), np.empty((2, n))  # theta, phi less 90 deg
+        # The force's angles (theta, phi): made as offsets from 90 deg, then shifted
+        # (direction); their cosines and sines each in a buffer of their own.
+        self.OFF, self.trig, self.sines = np.empty((2, n)), np.empty((2, n)), np.empty((2, n))
         self.off_theta, self.off_phi = self.OFF
         self.cos_theta, self.cos_phi = self.trig
+        self.sin_theta, self.sin_phi = self.sines
         self.dw_yaw, self.dw_pitch = self.d_w
         self.err, self.tmp2, self.sq = np.empty((2, n)), np.empty((2, n)), np.empty((3, n))
         self.err_yaw, self.err_pitch = self.err
@@ -250,16 +253,16 @@ class Actuator:
             self.pulsed(s, f_now, env)
             return
         cos(OFF, out=self.trig)  # cos theta, cos phi
-        sin(OFF, out=OFF)  # sin theta, sin phi
+        sin(OFF, out=self.sines)  # sin theta, sin phi
         # eq. 6: paper y (up) pitches the fish (eqs. 9, 11).
         multiply(self.cos_theta, f_now, out=dw_pitch)
         dw_pitch *= self.g_pitch
         # eq. 5: paper x (right) yaws the fish to the right.
-        multiply(self.off_theta, f_now, out=t2)  # |F| sin theta
+        multiply(self.sin_theta, f_now, out=t2)  # |F| sin theta
         multiply(t2, self.cos_phi, out=dw_yaw)
         dw_yaw *= self.g_yaw
         # eq. 7: paper z, thrust along the body axis (eqs. 8, 10).
-        multiply(t2, self.off_phi, out=self.d_speed)  # |F| sin theta sin phi
+        multiply(t2, self.sin_phi, out=self.d_speed)  # |F| sin theta sin phi
         self.d_speed *= self.g_speed
         s.speed += self.d_speed
         s.w += self.d_w
@@ -268,15 +271,14 @@ class Actuator:
         """``thrust`` under R3: eqs. 5-11 with the force times the envelope, which is
         also the forward share (it has its own fade; R2's share for fish without a
         pulse)."""
-        OFF, trig = self.OFF, self.trig
-        cos(OFF, out=trig)  # cos theta, cos phi
-        sin(OFF, out=OFF)  # sin theta, sin phi
+        cos(self.OFF, out=self.trig)  # cos theta, cos phi
+        sin(self.OFF, out=self.sines)  # sin theta, sin phi
         f_env = f_now * env
         self.dw_pitch[:] = self.cos_theta * f_env * self.g_pitch  # eqs. 6, 9, 11
-        sin_theta_f = self.off_theta * f_env
+        sin_theta_f = self.sin_theta * f_env
         self.dw_yaw[:] = sin_theta_f * self.cos_phi * self.g_yaw  # eqs. 5, 9, 11
         g_speed = np.where(self.pulse_time > 0, env * self.gain_v, self.g_speed)
-        self.d_speed[:] = self.off_theta * f_now * self.off_phi * g_speed  # eqs. 7, 8, 10
+        self.d_speed[:] = self.sin_theta * f_now * self.sin_phi * g_speed  # eqs. 7, 8, 10
         s.speed += self.d_speed
         s.w += self.d_w
 
