@@ -40,7 +40,7 @@ def test_social_direction_blocks_give_the_same_answer(monkeypatch):
         got = behaviours.social_direction(pos, fwd, P, cos_half, see_all, block=block)
         np.testing.assert_allclose(got, whole, atol=1e-12)
     assert n > behaviours.GRID_ABOVE  # separation came from grid pairs: same as dense
-    near = 2 * P["min_distance"] * P["body_length"]
+    near = 2 * P.schooling.min_distance * P.fin.body_length
     assert np.count_nonzero(behaviours._away(pos, fwd, P, cos_half, see_all, near).any(1)) > 20
     monkeypatch.setattr(behaviours, "GRID_ABOVE", 10 ** 9)
     dense = behaviours.social_direction(pos, fwd, P, cos_half, see_all)
@@ -50,15 +50,15 @@ def test_social_direction_blocks_give_the_same_answer(monkeypatch):
     rel = pos - pos[i]
     d = np.linalg.norm(rel, axis=1)
     d[i] = np.inf
-    seen = (d < P["neighbour_range"][i]) & (see_all[i] | (rel @ fwd[i] / d > cos_half[i]))
+    seen = (d < P.schooling.neighbour_range[i]) & (see_all[i] | (rel @ fwd[i] / d > cos_half[i]))
     assert seen.sum() > 5
     centre = rel[seen].mean(axis=0)
     heading = fwd[seen].mean(axis=0)
-    close = seen & (d < 2 * P["min_distance"][i] * P["body_length"][i])
+    close = seen & (d < 2 * P.schooling.min_distance[i] * P.fin.body_length[i])
     away = -(rel[close] / d[close, None] ** 2).sum(axis=0)
     unit = behaviours.unit
-    expect = (P["separation"][i] * unit(away) + P["alignment"][i] * unit(heading)
-              + P["attraction"][i] * unit(centre))
+    expect = (P.schooling.separation[i] * unit(away) + P.schooling.alignment[i] * unit(heading)
+              + P.schooling.attraction[i] * unit(centre))
     np.testing.assert_allclose(whole[i], expect, atol=1e-12)
 
 
@@ -66,8 +66,8 @@ def _school_params(n):
     fp = load_preset("neon_tetra")
     from lifefish_addon.core import rng
     P = per_fish([fp] * n, rng.fish_keys(0, np.arange(n)))
-    cos_half = np.cos(np.radians(P["fov"]) / 2)
-    return P, cos_half, P["fov"] >= 360
+    cos_half = np.cos(P.senses.fov / 2)  # radians in the run context
+    return P, cos_half, P.senses.fov >= np.radians(360)
 
 
 def _dense_separate(pos, min_dist):

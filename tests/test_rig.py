@@ -150,8 +150,8 @@ def test_sized_fish_simulate_at_the_model_length_whatever_their_variety():
     lengths = np.linspace(0.05, 0.09, 40)  # each model its own size
     fish = [rig.sized(base, L, f, 0.3 * L) for L, f in zip(lengths, factors)]
     drawn = traits.per_fish(fish, rng.fish_keys(3, np.array(seeds)))
-    np.testing.assert_allclose(drawn["body_length"], lengths, rtol=1e-12)
-    np.testing.assert_allclose(drawn["thickness"], 0.3, rtol=1e-12)
+    np.testing.assert_allclose(drawn.fin.body_length, lengths, rtol=1e-12)
+    np.testing.assert_allclose(drawn.collision.thickness, 0.3, rtol=1e-12)
 
 
 def test_sized_refuses_a_length_out_of_range():

@@ -22,8 +22,8 @@ def school(n=30, seed=1):
 def test_topological_rule_with_every_fish_picked_is_the_metric_rule():
     pos, fwd, P = school()
     n = len(pos)
-    cos_fov = np.cos(np.radians(P["fov"]) / 2.0)
-    see_all = P["fov"] >= 360.0
+    cos_fov = np.cos(P.senses.fov / 2.0)  # radians in the run context
+    see_all = P.senses.fov >= np.radians(360.0)
     picked, _ = k_nearest(pos, n - 1)
     assert (picked >= 0).all()
     metric = social_direction(pos, fwd, P, cos_fov, see_all)

@@ -37,7 +37,7 @@ from numpy import (
 
 from . import habitat, ramps
 from .state import FLEEING, School
-from .traits import DEG
+from .traits import DEG, Traits
 from .world import Tank
 
 MAX_OFF = 89.0 * DEG  # theta and phi stay within 90 +- 89 degrees
@@ -51,35 +51,35 @@ def _full(value, shape) -> np.ndarray:
 class Actuator:
     """Per-fish force, mass, inertia and drag; scratch buffers for the step."""
 
-    def __init__(self, P: dict, dt: float, n: int, startle_on: bool, tank: Tank) -> None:
+    def __init__(self, P: Traits, dt: float, n: int, startle_on: bool, tank: Tank) -> None:
         self.startle_on = startle_on
-        self.tank, self.length, self.wall_brake = tank, P["body_length"], P["wall_brake"]
-        self.glass = bool(np.any(P["wall_brake"] > 0))
-        top = P["max_speed"] * np.maximum(P["speed_boost"], 1.0)
-        self.glass_reach2 = _full(0.5 * self.length + top * P["wall_brake"], (2, n))
+        self.tank, self.length, self.wall_brake = tank, P.fin.body_length, P.habitat.wall_brake
+        self.glass = bool(np.any(P.habitat.wall_brake > 0))
+        top = P.actuator.max_speed * np.maximum(P.startle.speed_boost, 1.0)
+        self.glass_reach2 = _full(0.5 * self.length + top * P.habitat.wall_brake, (2, n))
         self.half2 = _full((tank.size[:2] / 2.0)[:, None], (2, n))
         self.gap2 = np.empty((2, n))
         self.half_len2, self.out2 = _full(0.5 * self.length, (2, n)), np.empty((2, n))
         self.aligned = tank.aligned
         self.round, self.radius = tank.round, tank.radius
-        self.posture_bias = P["posture_bias"]  # deg per deg: the same factor in radians
-        self.force, self.boost = P["force"], P["boost"] - 1.0
-        self.max_speed, self.speed_boost = P["max_speed"], P["speed_boost"] - 1.0
-        self.max_w = maximum(P["max_angular_speed"], 1e-300)
-        inertia = P["mass"] * P["body_radius"] ** 2
-        drag_v = P["c_d"] * P["rho"] * P["area_v"] / 2.0  # D / u^2 (eq. 12)
-        drag_w = P["c_d"] * P["rho"] * P["area_w"] / 2.0
+        self.posture_bias = P.posture.posture_bias  # deg per deg: the same factor in radians
+        self.force, self.boost = P.accelerate.force, P.startle.boost - 1.0
+        self.max_speed, self.speed_boost = P.actuator.max_speed, P.startle.speed_boost - 1.0
+        self.max_w = maximum(P.actuator.max_angular_speed, 1e-300)
+        inertia = P.accelerate.mass * P.accelerate.body_radius ** 2
+        drag_v = P.glide.c_d * P.glide.rho * P.glide.area_v / 2.0  # D / u^2 (eq. 12)
+        drag_w = P.glide.c_d * P.glide.rho * P.glide.area_w / 2.0
         zero = np.zeros(n)
         # Drag factor per module (accelerate, glide, cruise, brake), times dt: eqs. 12-16.
-        self.bv_table = np.stack([zero, drag_v, zero, P["b_v"] * drag_v], axis=1) * dt
-        self.bw_table = np.stack([zero, drag_w, drag_w, P["b_w"] * drag_w], axis=1) * dt
-        self.gain_v = dt / P["mass"]  # eqs. 8 and 10: speed change per newton of thrust
+        self.bv_table = np.stack([zero, drag_v, zero, P.brake.b_v * drag_v], axis=1) * dt
+        self.bw_table = np.stack([zero, drag_w, drag_w, P.brake.b_w * drag_w], axis=1) * dt
+        self.gain_v = dt / P.accelerate.mass  # eqs. 8 and 10: speed change per newton of thrust
         self.gain_w = dt / inertia  # eqs. 9 and 11: turn-rate change per newton
         self.rows = np.arange(n)
         self.one2, self.zero1 = _full(1.0, (2, n)), np.zeros(n)
         self.max_off2, self.neg_max_off2 = _full(MAX_OFF, (2, n)), _full(-MAX_OFF, (2, n))
         self.half_pi2 = _full(HALF_PI, (2, n))
-        self.lead2, self.steer2 = _full(P["steer_lead"], (2, n)), _full(P["max_steer"] * DEG,
+        self.lead2, self.steer2 = _full(P.senses.steer_lead, (2, n)), _full(P.senses.max_steer,
                                                                          (2, n))
         self.neg_steer2 = -self.steer2
         self.bvw = np.zeros((2, n))  # this module's drag factors (translation, rotation) dt
@@ -102,22 +102,22 @@ class Actuator:
         self._ramps(P, dt, n, drag_v)
         self._pulse(P, n)
 
-    def _ramps(self, P: dict, dt: float, n: int, drag_v: np.ndarray) -> None:
+    def _ramps(self, P: Traits, dt: float, n: int, drag_v: np.ndarray) -> None:
         """R1-R2: each fish's profile (thrust share, drag multiplier) at its last module
         change, the profiles of its modules, and the time since the change."""
-        self.ramp_time = P["ramp_time"]
+        self.ramp_time = P.actuator.ramp_time
         self.ramp_on = bool(np.any(self.ramp_time > 0))
         self.ramping = self.thrusting = False
-        self.table = ramps.profiles(P["b_v"])  # (n, 4, 2)
+        self.table = ramps.profiles(P.brake.b_v)  # (n, 4, 2)
         self.applied = np.full(n, -1, dtype=np.int64)  # the module the ramp heads for
         self.start, self.target = np.zeros((n, 2)), np.zeros((n, 2))
         self.elapsed, self.dt, self.drag_v = np.full(n, np.inf), dt, drag_v
 
-    def _pulse(self, P: dict, n: int) -> None:
+    def _pulse(self, P: Traits, n: int) -> None:
         """R3: each fish's pulse time, the decision its pulse belongs to, and the time
         since that decision; a pulsing fish's accelerate module coasts with glide drag
         (profile (e, 1) instead of (1, 0), also without a ramp)."""
-        self.pulse_time = P["pulse_time"]
+        self.pulse_time = P.accelerate.pulse_time
         self.pulse_on = bool(np.any(self.pulse_time > 0))
         if self.pulse_on:
             pulsing = self.pulse_time > 0

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .neighbours import close_pairs
+from .traits import Traits
 
 # Above these school sizes close pairs come from a grid rather than from all pairs:
 # for the separation steering (inside the blocked neighbour sums) and for the hard
@@ -25,7 +26,7 @@ def unit(v: np.ndarray, axis: int = -1) -> np.ndarray:
     return v / np.maximum(n, 1e-12)
 
 
-def social_direction(pos: np.ndarray, fwd: np.ndarray, P: dict, cos_half_fov: np.ndarray,
+def social_direction(pos: np.ndarray, fwd: np.ndarray, P: Traits, cos_half_fov: np.ndarray,
                      see_all: np.ndarray, block: int = 512) -> np.ndarray:
     """Separation + alignment + attraction from the neighbours each fish sees (n, 3).
 
@@ -37,10 +38,10 @@ def social_direction(pos: np.ndarray, fwd: np.ndarray, P: dict, cos_half_fov: np
     out = np.zeros_like(pos)
     sq = np.einsum("ij,ij->i", pos, pos)
     own = np.einsum("ij,ij->i", pos, fwd)  # p_i . f_i
-    near_close = 2.0 * P["min_distance"] * P["body_length"]
+    near_close = 2.0 * P.schooling.min_distance * P.fin.body_length
     sparse = n > GRID_ABOVE  # separation from the few close pairs, found on a grid
     if sparse:
-        out += P["separation"][:, None] * unit(_away(pos, fwd, P, cos_half_fov, see_all,
+        out += P.schooling.separation[:, None] * unit(_away(pos, fwd, P, cos_half_fov, see_all,
                                                      near_close))
     for a in range(0, n, block):
         b = min(n, a + block)
@@ -57,7 +58,7 @@ def social_direction(pos: np.ndarray, fwd: np.ndarray, P: dict, cos_half_fov: np
         ahead /= d
         seen = ahead > cos_half_fov[a:b, None]
         seen |= see_all[a:b, None]
-        seen &= d < P["neighbour_range"][a:b, None]
+        seen &= d < P.schooling.neighbour_range[a:b, None]
         count = np.count_nonzero(seen, axis=1)
         has = count > 0
         if not has.any():
@@ -67,18 +68,18 @@ def social_direction(pos: np.ndarray, fwd: np.ndarray, P: dict, cos_half_fov: np
         # sum_j w_ij (p_j - p_i) / count and the mean heading, as products with the school.
         centre = (w @ pos) * inv - has[:, None] * p_i
         heading = (w @ fwd) * inv
-        part = (P["alignment"][a:b, None] * unit(heading) * has[:, None]
-                + P["attraction"][a:b, None] * unit(centre) * has[:, None])
+        part = (P.schooling.alignment[a:b, None] * unit(heading) * has[:, None]
+                + P.schooling.attraction[a:b, None] * unit(centre) * has[:, None])
         if not sparse:
             c = seen & (d < near_close[a:b, None])
             c = np.divide(c, d * d, out=np.zeros_like(d), where=c)
             away = -(c @ pos - c.sum(axis=1)[:, None] * p_i)  # -sum_j c_ij (p_j - p_i)
-            part += P["separation"][a:b, None] * unit(away)
+            part += P.schooling.separation[a:b, None] * unit(away)
         out[a:b] += part
     return out
 
 
-def social_topological(pos: np.ndarray, fwd: np.ndarray, P: dict, cos_half_fov: np.ndarray,
+def social_topological(pos: np.ndarray, fwd: np.ndarray, P: Traits, cos_half_fov: np.ndarray,
                        see_all: np.ndarray, picked: np.ndarray) -> np.ndarray:
     """``social_direction`` over each fish's k nearest only (topological rule), (n, 3).
 
@@ -89,19 +90,19 @@ def social_topological(pos: np.ndarray, fwd: np.ndarray, P: dict, cos_half_fov: 
     j = np.where(valid, picked, 0)
     rel = pos[j] - pos[:, None, :]  # p_j - p_i, (n, k, 3)
     d = np.sqrt(np.maximum(np.einsum("nkc,nkc->nk", rel, rel), 1e-24))
-    seen = valid & (d < P["neighbour_range"][:, None])
+    seen = valid & (d < P.schooling.neighbour_range[:, None])
     seen &= see_all[:, None] | (np.einsum("nkc,nc->nk", rel, fwd) / d > cos_half_fov[:, None])
     count = np.count_nonzero(seen, axis=1)
     has = (count > 0)[:, None]
     w = seen / np.maximum(count, 1)[:, None]
     centre = np.einsum("nk,nkc->nc", w, rel)
     heading = np.einsum("nk,nkc->nc", w, fwd[j])
-    near_close = 2.0 * P["min_distance"] * P["body_length"]
+    near_close = 2.0 * P.schooling.min_distance * P.fin.body_length
     c = (seen & (d < near_close[:, None])) / (d * d)
     away = -np.einsum("nk,nkc->nc", c, rel)
-    return (P["separation"][:, None] * unit(away)
-            + P["alignment"][:, None] * unit(heading) * has
-            + P["attraction"][:, None] * unit(centre) * has)
+    return (P.schooling.separation[:, None] * unit(away)
+            + P.schooling.alignment[:, None] * unit(heading) * has
+            + P.schooling.attraction[:, None] * unit(centre) * has)
 
 
 def _away(pos, fwd, P, cos_half_fov, see_all, near_close) -> np.ndarray:
@@ -110,7 +111,7 @@ def _away(pos, fwd, P, cos_half_fov, see_all, near_close) -> np.ndarray:
     i, j = close_pairs(pos, float(near_close.max()))
     rel = pos[j] - pos[i]
     d = np.sqrt(np.maximum(np.einsum("ij,ij->i", rel, rel), 1e-24))
-    ok = (d < near_close[i]) & (d < P["neighbour_range"][i]) & (
+    ok = (d < near_close[i]) & (d < P.schooling.neighbour_range[i]) & (
         see_all[i] | (np.einsum("ij,ij->i", rel, fwd[i]) / d > cos_half_fov[i]))
     i, rel, d = i[ok], rel[ok], d[ok]
     wgt = -1.0 / (d * d)

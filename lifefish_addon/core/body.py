@@ -16,7 +16,7 @@ import numpy as np
 from numpy import absolute, copyto, cos, greater, maximum, minimum, multiply, sin
 
 from .state import BRAKE, GLIDE, School
-from .traits import DEG
+from .traits import Traits
 
 SPINE_BONES = 3  # spine.001 (front) .. spine.003 (rear), before the caudal fin
 _SMOOTH = 0.15  # s, time constant for the pectoral-fin amplitude changes
@@ -25,10 +25,10 @@ _SMOOTH = 0.15  # s, time constant for the pectoral-fin amplitude changes
 class Body:
     """Turning, pitch limits, the fin's phase and the move along the forward axis."""
 
-    def __init__(self, P: dict, dt: float, s: School) -> None:
+    def __init__(self, P: Traits, dt: float, s: School) -> None:
         n = s.n
-        s.rate_rows[0] = 2 * math.pi / (P["stride"] * P["body_length"])  # k of eq. 17
-        self.max_pitch = P["max_pitch"] * DEG
+        s.rate_rows[0] = 2 * math.pi / (P.fin.stride * P.fin.body_length)  # k of eq. 17
+        self.max_pitch = P.posture.max_pitch
         self.neg_max_pitch = -self.max_pitch
         self.dt1 = np.full(n, dt)
         self.dt2 = np.full((2, n), dt)
@@ -85,33 +85,32 @@ def _smooth(x: np.ndarray, fps: float, tau: float) -> np.ndarray:
     return out
 
 
-def body_pose(fin_phase, yaw_rate, speed, module, fps: float, P: dict) -> dict:
+def body_pose(fin_phase, yaw_rate, speed, module, fps: float, P: Traits) -> dict:
     """Spine (T, N, 3), head (T, N), pectoral (T, N) and roll (T, N) angles.
 
-    ``P`` holds per-fish arrays (N,) of the Body parameters (degrees as in the preset)
-    plus ``body_length``. The spine carries a wave travelling toward the tail: bone k
+    ``P`` is the school's ``Traits`` (its Body group's angles in radians, and the
+    body length). The spine carries a wave travelling toward the tail: bone k
     lags the one before it by ``wave_lag`` and the caudal fin (phase ``fin_phase``)
     comes last; each bone also curves into the turn.
     """
-    deg = np.pi / 180.0
-    amp = P["spine_amplitude"] * deg
+    amp = P.body.spine_amplitude
     k = np.arange(SPINE_BONES)
     rear = (k + 1) / SPINE_BONES  # amplitude grows toward the tail
-    lag = (SPINE_BONES - k)[None, None, :] * P["wave_lag"][None, :, None]
+    lag = (SPINE_BONES - k)[None, None, :] * P.body.wave_lag[None, :, None]
     wave = (amp[None, :, None] * rear[None, None, :] ** 2
             * np.sin(fin_phase[:, :, None] + lag))
-    curve = (P["turn_bend"] * deg)[None, :, None] * yaw_rate[:, :, None] * rear / 3.0
+    curve = P.body.turn_bend[None, :, None] * yaw_rate[:, :, None] * rear / 3.0
     spine = wave + curve
-    head = -P["head_yaw"][None, :] * wave[:, :, 0] * (amp > 0)
-    roll = -(P["bank"] * deg)[None, :] * yaw_rate
+    head = -P.body.head_yaw[None, :] * wave[:, :, 0] * (amp > 0)
+    roll = -P.body.bank[None, :] * yaw_rate
     # Pectoral fins: beat while gliding, braking or hovering (slow), flare when braking.
-    hover = speed < 0.5 * P["body_length"][None, :]
+    hover = speed < 0.5 * P.fin.body_length[None, :]
     active = ((module == GLIDE) | (module == BRAKE) | hover).astype(np.float64)
     beat = _smooth(active * 0.8 + 0.2, fps, _SMOOTH)
     flare = _smooth((module == BRAKE).astype(np.float64), fps, _SMOOTH)
     t = np.arange(len(speed))[:, None] / fps
-    pect = ((P["pectoral_amplitude"] * deg)[None, :] * beat
-            * np.sin(2 * np.pi * P["pectoral_frequency"][None, :] * t)
-            + (P["pectoral_flare"] * deg * (P["pectoral_amplitude"] > 0))[None, :] * flare)
+    pect = (P.body.pectoral_amplitude[None, :] * beat
+            * np.sin(2 * np.pi * P.body.pectoral_frequency[None, :] * t)
+            + (P.body.pectoral_flare * (P.body.pectoral_amplitude > 0))[None, :] * flare)
     return {"spine_angle": spine, "head_angle": head, "pectoral_angle": pect,
             "roll": roll}

@@ -17,6 +17,7 @@ from numpy import absolute, copyto, count_nonzero, greater, maximum, minimum, su
 from . import collision
 from .behaviours import separate
 from .state import School
+from .traits import Traits
 from .world import SimConfig
 
 SKIN_STEPS = 8  # steps of top speed a Verlet pair list stays valid for (at least 4)
@@ -25,7 +26,7 @@ SKIN_STEPS = 8  # steps of top speed a Verlet pair list stays valid for (at leas
 class Constraints:
     """The tank's frame and the fish's margins, the obstacles, the minimum distances."""
 
-    def __init__(self, P: dict, config: SimConfig, margin: np.ndarray, schooling: bool,
+    def __init__(self, P: Traits, config: SimConfig, margin: np.ndarray, schooling: bool,
                  n: int) -> None:
         tank = config.tank
         half = tank.size / 2.0
@@ -33,15 +34,15 @@ class Constraints:
         self.c3 = np.ascontiguousarray(np.broadcast_to(tank.matrix[:3, 3][:, None], (3, n)))
         self.lim3 = np.ascontiguousarray((half[None, :] - margin[:, None]).T)  # (3, n)
         self.neg_lim3 = -self.lim3
-        self.min_sep = P["min_distance"] * P["body_length"] * (P["separation"] > 0)
+        self.min_sep = P.schooling.min_distance * P.fin.body_length * (P.schooling.separation > 0)
         self.separating = schooling and bool(np.any(self.min_sep > 0))
         self.obstacles = config.obstacles
-        self.gap = P["clearance"] * P["body_length"]
+        self.gap = P.obstacle.clearance * P.fin.body_length
         self.tmp3, self.out3 = np.empty((3, n)), np.empty((3, n), dtype=bool)
-        self.length, self.thickness = P["body_length"], P["thickness"]
+        self.length, self.thickness = P.fin.body_length, P.collision.thickness
         self.bodies = n > 1 and bool(np.any(self.thickness > 0))
         # The list's skin: SKIN_STEPS steps at the top speed (raised by fear).
-        top = float((P["max_speed"] * np.maximum(P["speed_boost"], 1.0)).max())
+        top = float((P.actuator.max_speed * np.maximum(P.startle.speed_boost, 1.0)).max())
         self.skin = SKIN_STEPS * top * float(config.dt)
         self.pairs, self.built = None, None
         self.centre, self.lim = tank.matrix[:3, 3], self.lim3.T.copy()

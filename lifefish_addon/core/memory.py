@@ -10,14 +10,15 @@ from numpy import add, copyto, greater
 
 from .behaviours import unit
 from .state import FLEEING, MODE_ROW, School
+from .traits import Traits
 
 
 class Memory:
     """What each fish remembers: wall or obstacle, food item, predator (fear)."""
 
-    def __init__(self, P: dict, dt: float, sense_steps: int, n: int) -> None:
-        self.memory = P["memory_time"]
-        self.calm_decay = np.exp(-dt * sense_steps / P["calm_time"])
+    def __init__(self, P: Traits, dt: float, sense_steps: int, n: int) -> None:
+        self.memory = P.senses.memory_time
+        self.calm_decay = np.exp(-dt * sense_steps / P.startle.calm_time)
         self.t_now = np.empty(n)
         self.until = np.empty(n)
 

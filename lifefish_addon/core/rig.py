@@ -200,7 +200,7 @@ def size_factors(fish: list[FishParams], seed: int, fish_seeds) -> np.ndarray:
     """Each fish's own size factor, as the simulation draws it from its Variety
     (``traits.per_fish``): its simulated body length is Body Length times this."""
     keys = rng.fish_keys(seed, np.asarray(fish_seeds, dtype=np.int64))
-    drawn = traits.per_fish(list(fish), keys)["body_length"]
+    drawn = traits.per_fish(list(fish), keys).fin.body_length
     return drawn / np.array([f.fin.body_length for f in fish])
 
 

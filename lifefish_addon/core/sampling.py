@@ -10,7 +10,7 @@ from numpy import copyto, hypot, sin, subtract
 from .body import body_pose, body_quaternion
 from .params import FishParams
 from .state import LERP, MODE_ROW, MODULE_ROW, ROWS, School
-from .traits import DEG, unique
+from .traits import Traits, unique
 from .world import SimConfig, SimResult
 
 
@@ -60,7 +60,7 @@ class Sampler:
             self.OUT[j0:j1, LERP:] = s.held_rows
 
 
-def result(fish: list[FishParams], config: SimConfig, P: dict, seeds: np.ndarray,
+def result(fish: list[FishParams], config: SimConfig, P: Traits, seeds: np.ndarray,
            s: School, sampler: Sampler) -> SimResult:
     """The samples as a SimResult: the fin angle fin_max sin(phase) (eq. 18), and the
     body's pose (spine, head, pectorals, roll)."""
@@ -75,7 +75,7 @@ def result(fish: list[FishParams], config: SimConfig, P: dict, seeds: np.ndarray
 
     pose = body_pose(out_phase, out_wyaw, out_speed, out_module, float(config.fps), P)
     quat = body_quaternion(out_yaw, out_pitch, pose["roll"])
-    fin_max = np.array([f.fin.fin_max_angle for f in fish]) * DEG
+    fin_max = P.fin.fin_max_angle
     sets, which = unique(fish)
     params = json.dumps({"presets": [f.to_dict() for f in sets],
                          "fish_preset": which.tolist(),
@@ -88,7 +88,7 @@ def result(fish: list[FishParams], config: SimConfig, P: dict, seeds: np.ndarray
         time=sampler.times, position=out_pos, quaternion=quat, speed=out_speed,
         module=out_module, mode=out_mode,
         fin_angle=fin_max[None, :] * sin(out_phase), fin_phase=out_phase,
-        yaw=out_yaw, pitch=out_pitch, angular_speed=out_w, body_length=P["body_length"],
+        yaw=out_yaw, pitch=out_pitch, angular_speed=out_w, body_length=P.fin.body_length,
         contained_count=s.contained, transition_counts=s.counts,
         food_eaten_time=s.eaten_time, food_eaten_by=s.eaten_by,
         tank_matrix=tank.matrix.copy(), tank_size=tank.size.copy(),

@@ -11,17 +11,17 @@ import numpy as np
 
 from . import rng
 from .state import ACCELERATE, MODULE_ROW, School
-from .traits import DEG
+from .traits import Traits
 
 
 class Selection:
     """The Markov chains, the decision interval and every decision's draws."""
 
-    def __init__(self, P: dict, keys: np.ndarray, dt: float, total_steps: int) -> None:
+    def __init__(self, P: Traits, keys: np.ndarray, dt: float, total_steps: int) -> None:
         self.keys = keys
-        self.cum = P["cum"]  # cumulative transition rows (N, mode, from, to)
-        self.a_theta, self.a_phi = P["a_theta"] * DEG, P["a_phi"] * DEG
-        self.interval_steps = np.maximum(1, np.round(P["decision_interval"] / dt)
+        self.cum = P.cum  # cumulative transition rows (N, mode, from, to)
+        self.a_theta, self.a_phi = P.accelerate.a_theta, P.accelerate.a_phi
+        self.interval_steps = np.maximum(1, np.round(P.selection.decision_interval / dt)
                                          ).astype(np.int64)
         # Every decision's three draws (module, R(a_theta), R(a_phi)), made up front: a
         # draw depends only on the fish and its decision count, never on when it is taken.

@@ -30,7 +30,7 @@ from . import collision, habitat
 from .behaviours import social_direction, social_topological, unit
 from .neighbours import k_nearest
 from .state import School
-from .traits import DEG
+from .traits import FULL_TURN, Traits
 from .world import SimConfig
 
 # Share of its pitch a wall-follower drops as it turns from the glass (the posture
@@ -73,13 +73,13 @@ def round_wall(local: np.ndarray, ft: np.ndarray, radius: float, dist: np.ndarra
 class Senses:
     """The senses of N fish: view range, field of view, and the world they look at."""
 
-    def __init__(self, P: dict, config: SimConfig, n: int) -> None:
+    def __init__(self, P: Traits, config: SimConfig, n: int) -> None:
         tank = config.tank
         self.P = P
         self.R, self.RT, self.aligned = tank.rotation, tank.inverse, tank.aligned
-        self.view = P["view_range"]
-        self.cos_half_fov = cos(minimum(P["fov"], 360.0) * DEG / 2.0)
-        self.see_all = P["fov"] >= 360.0
+        self.view = P.senses.view_range
+        self.cos_half_fov = cos(minimum(P.senses.fov, FULL_TURN) / 2.0)
+        self.see_all = P.senses.fov >= FULL_TURN
         # A wall is a target when it is within range and in view ahead (heading toward it).
         self.facing_min = maximum(np.where(self.see_all, -1.0, self.cos_half_fov), 0.0)
         self.half3 = _full((tank.size / 2.0)[:, None], (3, n))
@@ -87,14 +87,15 @@ class Senses:
         self.gain3 = _full(-2.0 / maximum(self.view, 1e-9), (3, n))
         self.two3 = _full(2.0, (3, n))
         self.fmin3 = _full(self.facing_min, (3, n))
-        self.half_len = P["body_length"] / 2.0
+        self.half_len = P.fin.body_length / 2.0
         self.rows = np.arange(n)
         self.food, self.obstacles = config.food, config.obstacles
         self.predator, self.goal = config.predator, config.goal
         self.m_food = self.food.count if self.food is not None else 0
-        self.startle_on = self.predator is not None and bool(np.any(P["distance"] > 0))
-        self.goal_on = self.goal is not None and bool(np.any(P["weight"] > 0))
-        self.schooling = bool(np.any(P["separation"] + P["alignment"] + P["attraction"] > 0))
+        self.startle_on = self.predator is not None and bool(np.any(P.startle.distance > 0))
+        self.goal_on = self.goal is not None and bool(np.any(P.goal.weight > 0))
+        rules = P.schooling
+        self.schooling = bool(np.any(rules.separation + rules.alignment + rules.attraction > 0))
         self._bodies_and_places(P, config, n)
         self.drifting = self.schooling or self.goal_on or self.habitat_on
         self.ftb, self.sgn, self.dist, self.facing, self.tmp3, self.steer = (
@@ -104,34 +105,36 @@ class Senses:
         self.any_wall = np.empty(n, dtype=bool)
         self.fpos = self.head = self.rel = self.fd = None  # this step's food, seen from heads
 
-    def _bodies_and_places(self, P: dict, config: SimConfig, n: int) -> None:
+    def _bodies_and_places(self, P: Traits, config: SimConfig, n: int) -> None:
         """Switches and constants of the body avoidance, habitat and topological rule."""
         dt = float(config.dt)
-        L = self.L = P["body_length"]
+        L = self.L = P.fin.body_length
         self.tank = config.tank
-        self.follow_on = bool(np.any(P["wall_distance"] > 0))
-        self.cover_on = self.obstacles is not None and bool(np.any(P["cover_affinity"] > 0))
-        self.habitat_on = (self.follow_on or self.cover_on or bool(np.any(P["depth_width"] > 0))
-                           or bool(np.any(P["bottom_affinity"] > 0)))
+        self.follow_on = bool(np.any(P.habitat.wall_distance > 0))
+        self.cover_on = self.obstacles is not None and bool(np.any(P.habitat.cover_affinity > 0))
+        self.habitat_on = (self.follow_on or self.cover_on
+                           or bool(np.any(P.habitat.depth_width > 0))
+                           or bool(np.any(P.habitat.bottom_affinity > 0)))
         # Obstacles: with cover affinity a rock is a wall to turn from only within a body
         # length of the clearance, so fish can come close to it.
-        self.obstacle_range = np.where(P["cover_affinity"] > 0,
-                                       minimum(self.view, (P["clearance"] + 1.0) * L),
+        self.obstacle_range = np.where(P.habitat.cover_affinity > 0,
+                                       minimum(self.view, (P.obstacle.clearance + 1.0) * L),
                                        self.view)
-        self.reach = minimum(self.view, P["avoid_reach"] * L)
-        self.avoid_on = n > 1 and bool(np.any((P["thickness"] > 0) & (P["avoidance"] > 0)
+        self.reach = minimum(self.view, P.collision.avoid_reach * L)
+        body = P.collision
+        self.avoid_on = n > 1 and bool(np.any((body.thickness > 0) & (body.avoidance > 0)
                                               & (self.reach > 0)))
-        self.react_steps = max(1, round(float(P["reaction_time"].min()) / dt))
+        self.react_steps = max(1, round(float(P.collision.reaction_time.min()) / dt))
         self.place_bias = None  # the habitat's bias, (3, n), from the last look
-        self.topo = P["topological_k"] > 0
+        self.topo = P.schooling.topological_k > 0
         self.topo_on = self.schooling and bool(np.any(self.topo))
-        self.k = int(P["topological_k"].max())
-        self.repick_steps = max(1, round(float(P["repick_time"].min()) / dt))
+        self.k = int(P.schooling.topological_k.max())
+        self.repick_steps = max(1, round(float(P.schooling.repick_time.min()) / dt))
         self.picked = None  # the k nearest of each fish, (n, k), -1 padded
         self.next_look = self.next_pick = 0  # steps of the next look and re-pick
-        self.level = GLASS_LEVEL * (P["wall_distance"] > 0)
+        self.level = GLASS_LEVEL * (P.habitat.wall_distance > 0)
         # habitat.wall_trigger's constants, per face and fish: its floor and who follows.
-        pref = P["wall_distance"] * L
+        pref = P.habitat.wall_distance * L
         self.trig_floor3 = _full(0.5 * (pref + 0.5 * L), (3, n))
         self.not_follow3 = np.ascontiguousarray(np.broadcast_to(~(pref > 0), (3, n)))
         self.all_follow = bool(np.all(pref > 0))
@@ -212,7 +215,7 @@ class Senses:
         self.head = head = (s.pos + s.fwd * self.half_len).T
         self.rel = rel = fpos[None, :, :] - head[:, None, :]
         self.fd = fd = np.linalg.norm(rel, axis=2)  # (n, m)
-        eat = (fd < self.P["eat_distance"][:, None]) & alive[None, :]
+        eat = (fd < self.P.senses.eat_distance[:, None]) & alive[None, :]
         if eat.any():
             for j in np.flatnonzero(eat.any(axis=0)):
                 s.eaten_by[j] = int(np.argmax(eat[:, j]))
@@ -235,7 +238,7 @@ class Senses:
         away = s.pos.T[:, None, :] - self.predator.at(t)[None, :, :]
         pd = np.linalg.norm(away, axis=2)
         k = np.argmin(pd, axis=1)
-        near = pd[self.rows, k] < self.P["distance"]
+        near = pd[self.rows, k] < self.P.startle.distance
         return near, away[self.rows, k]
 
     def look_around(self, s: School, step: int) -> None:
@@ -247,24 +250,24 @@ class Senses:
         P, pos, fwd = self.P, s.pos.T, s.fwd.T
         if self.avoid_on:
             pairs = self._school_pairs() if self.topo_on and bool(np.all(self.topo)) else None
-            d, w = collision.avoidance(pos, fwd, s.speed, self.L, P["thickness"], self.reach,
-                                       P["avoidance"], self.facing_min, pairs=pairs)
+            d, w = collision.avoidance(pos, fwd, s.speed, self.L, P.collision.thickness, self.reach,
+                                       P.collision.avoidance, self.facing_min, pairs=pairs)
             s.avoid_dir, s.avoid_w = (d.T.copy(), w) if w.any() else (None, None)
         if self.habitat_on:
             bias = np.zeros((s.n, 3))
             for on, fn, args in (
                     (self.follow_on, habitat.wall_following,
-                     (P["wall_distance"], P["wall_weight"], self.view)),
-                    (bool(np.any(P["depth_width"] > 0)), habitat.depth_band,
-                     (P["depth_centre"], P["depth_width"], P["depth_weight"])),
-                    (bool(np.any(P["bottom_affinity"] > 0)), habitat.bottom_affinity,
-                     (P["bottom_affinity"],))):
+                     (P.habitat.wall_distance, P.habitat.wall_weight, self.view)),
+                    (bool(np.any(P.habitat.depth_width > 0)), habitat.depth_band,
+                     (P.habitat.depth_centre, P.habitat.depth_width, P.habitat.depth_weight)),
+                    (bool(np.any(P.habitat.bottom_affinity > 0)), habitat.bottom_affinity,
+                     (P.habitat.bottom_affinity,))):
                 if on:
                     heading, weight = fn(self.tank, pos, fwd, self.L, *args)
                     bias += weight[:, None] * heading
             if self.cover_on:
                 heading, weight = habitat.cover_affinity(self.obstacles, pos, fwd, self.L,
-                                                         P["cover_affinity"])
+                                                         P.habitat.cover_affinity)
                 bias += weight[:, None] * heading
             self.place_bias = np.ascontiguousarray(bias.T)
 
@@ -285,8 +288,8 @@ class Senses:
         if self.picked is None or step >= self.next_pick:
             self.next_pick = step + self.repick_steps
             self.picked, _ = k_nearest(pos, self.k,
-                                       max_range=float(P["neighbour_range"].max()))
-            self.picked[np.arange(self.k)[None, :] >= P["topological_k"][:, None]] = -1
+                                       max_range=float(P.schooling.neighbour_range.max()))
+            self.picked[np.arange(self.k)[None, :] >= P.schooling.topological_k[:, None]] = -1
         out = social_topological(pos, fwd, P, self.cos_half_fov, self.see_all, self.picked)
         if not np.all(self.topo):
             metric = social_direction(pos, fwd, P, self.cos_half_fov, self.see_all)
@@ -305,8 +308,8 @@ class Senses:
             bias += self.school(s, step).T
         if self.goal_on:  # a fish heading for its goal leaves its habitat's places
             to_goal = self.goal.at(t)[0][:, None] - s.pos
-            far = np.sqrt((to_goal * to_goal).sum(axis=0)) > P["radius"]
+            far = np.sqrt((to_goal * to_goal).sum(axis=0)) > P.goal.radius
             if self.place_bias is not None:
-                bias -= (far * (P["weight"] > 0)) * self.place_bias
-            bias += (P["weight"] * far) * unit(to_goal, axis=0)
+                bias -= (far * (P.goal.weight > 0)) * self.place_bias
+            bias += (P.goal.weight * far) * unit(to_goal, axis=0)
         return bias

@@ -55,9 +55,9 @@ def _checked(fish: list[FishParams], config: SimConfig, fish_seeds):
                              f"{f.selection.decision_interval:g} s is shorter than the "
                              f"simulation step {dt:g} s; raise it or lower the step")
     size = config.tank.size
-    if np.any(P["body_length"] >= size.min()):
-        i = int(np.argmax(P["body_length"] >= size.min()))
-        raise ParamError(f"fish {i} ({fish[i].name}) is {P['body_length'][i]:.3g} m long, "
+    if np.any(P.fin.body_length >= size.min()):
+        i = int(np.argmax(P.fin.body_length >= size.min()))
+        raise ParamError(f"fish {i} ({fish[i].name}) is {P.fin.body_length[i]:.3g} m long, "
                          f"larger than the tank's smallest edge {size.min():.3g} m: "
                          "make the tank bigger or the fish smaller")
     return seeds, keys, P
@@ -97,7 +97,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     """Run the school for ``config.n_frames`` samples at ``config.fps``."""
     seeds, keys, P = _checked(fish, config, fish_seeds)
     n, dt = len(fish), float(config.dt)
-    margin = np.minimum(P["body_length"] / 2.0, 0.45 * (config.tank.size / 2.0).min())
+    margin = np.minimum(P.fin.body_length / 2.0, 0.45 * (config.tank.size / 2.0).min())
     senses = Senses(P, config, n)
     s = new_school(keys, P, config.tank, margin, senses.m_food, initial_position,
                    initial_yaw, initial_pitch)

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import rng
 from .params import ACCELERATE, BRAKE, CRUISE, FREE, GLIDE, TARGET, ParamError  # noqa: F401
-from .traits import DEG
+from .traits import Traits
 from .world import Tank
 
 FLEEING = 0.05  # fear above which a fish flees (and brakes for nothing)
@@ -78,18 +78,18 @@ class School:
         self.counts = np.zeros((2, 4, 4), dtype=np.int64)  # transitions (mode, from, to)
 
 
-def new_school(keys: np.ndarray, P: dict, tank: Tank, margin: np.ndarray, m_food: int,
+def new_school(keys: np.ndarray, P: Traits, tank: Tank, margin: np.ndarray, m_food: int,
                initial_position=None, initial_yaw=None, initial_pitch=None) -> School:
     """The school at t = 0: given or drawn poses, speeds and fin phases, cruising."""
     n = len(keys)
     pos0, yaw0, pitch0 = _start_pose(keys, tank, margin, initial_position, initial_yaw,
                                      initial_pitch)
     s = School(n, m_food)
-    max_pitch = P["max_pitch"] * DEG
+    max_pitch = P.posture.max_pitch
     s.pos[:] = pos0.T
     s.yaw[:] = yaw0
     np.clip(pitch0, -max_pitch, max_pitch, out=s.pitch)
-    s.speed[:] = 0.3 * P["max_speed"] * rng.uniform(keys, _INIT_COUNTER, 4)
+    s.speed[:] = 0.3 * P.actuator.max_speed * rng.uniform(keys, _INIT_COUNTER, 4)
     s.fin_phase[:] = 2 * math.pi * rng.uniform(keys, _INIT_COUNTER, 5)
     return s
 

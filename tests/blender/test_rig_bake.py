@@ -196,7 +196,7 @@ def test_add_school_sizes_vary_and_each_simulates_as_rendered(lf):
     rng = import_module(lf.pkg.__name__ + ".core.rng")
     traits = import_module(lf.pkg.__name__ + ".core.traits")
     keys = rng.fish_keys(p.seed, np.array([j.seed for j in p.jobs]))
-    simulated = traits.per_fish([j.params for j in p.jobs], keys)["body_length"]
+    simulated = traits.per_fish([j.params for j in p.jobs], keys).fin.body_length
     np.testing.assert_allclose(simulated, rendered, rtol=1e-5)
 
 
