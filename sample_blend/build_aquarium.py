@@ -38,6 +38,11 @@ SNOUT_X, PED_X, TAIL_X = 0.030, -0.025, -0.040
 BODY_H, PED_H, BODY_W, PED_W = 0.0135, 0.0035, 0.0055, 0.0013
 JOINTS = (SNOUT_X, 0.012, -0.002, -0.014, -0.024, TAIL_X)
 RINGS, RING_VERTS = 22, 16
+# The species' colour range: each fish's body and tail shift their hue by up to
+# +-HUE_RANGE of the colour wheel and scale their value by 1 +- VALUE_RANGE, drawn from
+# the fish's Object Info > Random (its own per object: Add School copies differ too).
+HUE_RANGE, VALUE_RANGE = 0.03, 0.2
+TINT_NODE = "LifeFish Tint"  # the Hue/Saturation/Value node each fish's random drives
 
 
 # --------------------------------------------------------------- helpers
@@ -138,6 +143,40 @@ def tail_gradient(mat, tail_color, start, end):
     links.new(coords.outputs["Generated"], sep.inputs["Vector"])
     links.new(sep.outputs["X"], ramp.inputs["Fac"])
     links.new(ramp.outputs["Color"], bsdf.inputs["Base Color"])
+    return mat
+
+
+def random_tint(mat, hue_range=HUE_RANGE, value_range=VALUE_RANGE):
+    """Vary the base colour per object: Object Info > Random drives a Hue/Saturation/
+    Value node's hue (0.5 +- hue_range) and, through fract(7 x Random) so the two are
+    not tied, its value (1 +- value_range)."""
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    bsdf = nodes["Principled BSDF"]
+    base = bsdf.inputs["Base Color"]
+    info = nodes.new("ShaderNodeObjectInfo")
+    hsv = nodes.new("ShaderNodeHueSaturation")
+    hsv.name = hsv.label = TINT_NODE
+    hsv.inputs["Saturation"].default_value = 1.0
+    hsv.inputs["Fac"].default_value = 1.0
+    if base.is_linked:
+        links.new(base.links[0].from_socket, hsv.inputs["Color"])
+    else:
+        hsv.inputs["Color"].default_value = base.default_value
+    spread = nodes.new("ShaderNodeMath")
+    spread.operation, spread.inputs[1].default_value = "MULTIPLY", 7.0
+    fract = nodes.new("ShaderNodeMath")
+    fract.operation = "FRACT"
+    links.new(info.outputs["Random"], spread.inputs[0])
+    links.new(spread.outputs["Value"], fract.inputs[0])
+    for source, socket, centre, half in ((info.outputs["Random"], "Hue", 0.5, hue_range),
+                                         (fract.outputs["Value"], "Value", 1.0,
+                                          value_range)):
+        remap = nodes.new("ShaderNodeMapRange")
+        remap.inputs["To Min"].default_value = centre - half
+        remap.inputs["To Max"].default_value = centre + half
+        links.new(source, remap.inputs["Value"])
+        links.new(remap.outputs["Result"], hsv.inputs[socket])
+    links.new(hsv.outputs["Color"], base)
     return mat
 
 
@@ -435,10 +474,11 @@ def build_eyes(fb):
 
 
 def fish_materials():
-    """Body (blue to yellow tail), tail fin, clear fin and eye materials."""
+    """Body (blue to yellow tail), tail fin, clear fin and eye materials; body and
+    tail fin tinted per fish (``random_tint``)."""
     body = principled("SapphireBlue", (0.0, 0.1, 0.9), Metallic=0.2, Roughness=0.3)
-    tail_gradient(body, (1.0, 0.75, 0.02), 0.2, 0.3)
-    tail = principled("TailYellow", (1.0, 0.72, 0.02), Roughness=0.45)
+    random_tint(tail_gradient(body, (1.0, 0.75, 0.02), 0.2, 0.3))
+    tail = random_tint(principled("TailYellow", (1.0, 0.72, 0.02), Roughness=0.45))
     clear = principled("ClearFin", (0.1, 0.3, 1.0), Roughness=0.4, Alpha=0.55)
     if hasattr(clear, "surface_render_method"):
         clear.surface_render_method = "BLENDED"

@@ -139,7 +139,7 @@ def test_tilt_problem():
     assert "set Fin Axis to Auto" in rig.tilt_problem("tail_ctrl", 53.0, True)
 
 
-def test_sized_fish_simulate_at_the_model_length_whatever_their_variety():
+def test_sized_fish_simulate_at_the_model_length_times_their_variety():
     from lifefish_addon.core import rng, traits
     from lifefish_addon.core.params import FishParams
 
@@ -148,15 +148,16 @@ def test_sized_fish_simulate_at_the_model_length_whatever_their_variety():
     factors = rig.size_factors([base] * 40, 3, seeds)
     assert np.all(np.abs(factors - 1) <= 0.15) and np.ptp(factors) > 0.15
     lengths = np.linspace(0.05, 0.09, 40)  # each model its own size
-    fish = [rig.sized(base, L, f, 0.3 * L) for L, f in zip(lengths, factors)]
+    fish = [rig.sized(base, L, 0.3 * L) for L in lengths]
     drawn = traits.per_fish(fish, rng.fish_keys(3, np.array(seeds)))
-    np.testing.assert_allclose(drawn["body_length"], lengths, rtol=1e-12)
+    np.testing.assert_allclose(drawn["body_length"], lengths * factors, rtol=1e-12)
     np.testing.assert_allclose(drawn["thickness"], 0.3, rtol=1e-12)
+    np.testing.assert_allclose(rig.size_factors(fish, 3, seeds), factors, rtol=1e-12)
 
 
 def test_sized_refuses_a_length_out_of_range():
     from lifefish_addon.core.params import FishParams
 
     with pytest.raises(ValueError, match="12 m long"):
-        rig.sized(FishParams(), 12.0, 1.0, 1.0)
-    assert rig.sized(FishParams(), 0.05, 1.0, 0.2).collision.thickness == 1.0
+        rig.sized(FishParams(), 12.0, 1.0)
+    assert rig.sized(FishParams(), 0.05, 0.2).collision.thickness == 1.0

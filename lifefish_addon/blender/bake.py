@@ -22,7 +22,7 @@ import numpy as np
 from ..core import mapping, rig
 from ..core.params import ParamError
 from ..core.simulate import Food, SimCancelled, SimConfig, simulate
-from . import instances
+from . import instances, keys
 from .errors import BakeError
 from .fish import (
     FIN_WORDS,
@@ -33,6 +33,8 @@ from .fish import (
     OBJECT_CHANNELS,
     PECTORAL_WORD,
     ROT,
+    SCALE,
+    SCALE_CHANNELS,
     SPINE_WORD,
     BoneChannel,
     FishJob,
@@ -151,7 +153,7 @@ def _plan_fish(scene, objects, us: float) -> tuple[list[FishJob], list[str]]:
         job.delta_quaternion = np.array(obj.delta_rotation_quaternion)
         jobs.append(job)
     warnings[:0] = grouped(problems)
-    _size_from_mesh(jobs, int(scene.lifefish.seed))
+    warnings += _size_from_mesh(jobs, int(scene.lifefish.seed))
     return jobs, warnings
 
 
@@ -261,19 +263,50 @@ def _check_inside(scene, jobs, tank, us: float) -> None:
                             "School, which places fish inside the tank)")
 
 
-def _size_from_mesh(jobs, seed: int) -> None:
-    """Fish with Size from Mesh simulate at their model's length and thickness (their
-    Variety's size factor undone: the models' own sizes vary)."""
+def _size_from_mesh(jobs, seed: int) -> list[str]:
+    """Fish with Size from Mesh simulate at their model's length and thickness times
+    their Variety's size factor, and the writer keys their scale by that factor (the
+    rendered length is the simulated one). A fish whose scale the user animates keeps
+    its keys and swims at its model's length (the factor undone); one warning line."""
     sized = [j for j in jobs if j.model is not None and j.obj.lifefish.size_from_mesh]
     if not sized:
-        return
+        return []
     factors = rig.size_factors([j.params for j in sized], seed, [j.seed for j in sized])
+    animated = []
     for j, f in zip(sized, factors):
+        length, thick = j.model.length, j.model.thickness
+        if _user_scale_keys(j.obj):
+            animated.append(j.obj.name)
+            length, thick = length / float(f), thick / float(f)
+        elif abs(f - 1.0) > 1e-12:  # Variety 0: the rest scale is the size, no key
+            j.size = float(f)
         try:
-            j.params = rig.sized(j.params, j.model.length, float(f), j.model.thickness)
+            j.params = rig.sized(j.params, length, thick)
         except ValueError as e:
             raise BakeError(f"Fish '{j.obj.name}': {e}: scale the model, or untick Size "
                             "from Mesh in LifeFish > Fish") from None
+    return grouped({"its scale is animated (keys or a driver), so Size from Mesh keeps "
+                    "it and swims the fish at its model's length, without its Variety "
+                    "size: remove those keys to see the size vary": animated}) \
+        if animated else []
+
+
+def _user_scale_keys(obj) -> bool:
+    """Whether the object's scale has keys (or a driver) that no bake of ours wrote."""
+    ad = obj.animation_data
+    if ad is None:
+        return False
+    if any(d.data_path == SCALE for d in ad.drivers):
+        return True
+    curves = keys.channelbag_fcurves(obj)
+    lf = obj.lifefish
+    own = float(lf.baked_range[0]) if lf.baked and lf.baked_scale else None
+    for _path, i in SCALE_CHANNELS:
+        fc = None if curves is None else curves.find(SCALE, index=i)
+        if fc is not None and any(own is None or abs(k.co[0] - own) > 1e-3
+                                  for k in fc.keyframe_points):
+            return True
+    return False
 
 
 def rest_matrix(obj) -> np.ndarray:

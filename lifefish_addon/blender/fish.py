@@ -21,8 +21,9 @@ FISH_TYPES = {"ARMATURE", "MESH", "EMPTY"}
 FIN_WORDS = ("caudal", "tail", "fin")
 NOT_CAUDAL = ("pectoral", "dorsal", "anal", "pelvic", "ventral", "adipose")
 SPINE_WORD, HEAD_WORD, PECTORAL_WORD = "spine", "head", "pectoral"
-LOC, ROT = "location", "rotation_quaternion"
+LOC, ROT, SCALE = "location", "rotation_quaternion", "scale"
 OBJECT_CHANNELS = [(LOC, i) for i in range(3)] + [(ROT, i) for i in range(4)]
+SCALE_CHANNELS = [(SCALE, i) for i in range(3)]  # keyed once (Size from Mesh)
 
 
 @dataclass
@@ -44,6 +45,7 @@ class FishJob:
     delta_quaternion: np.ndarray = field(default_factory=lambda: np.array([1.0, 0, 0, 0]))
     model: Model | None = None  # what its mesh says (None: nothing to read)
     fin_tilt: float = 0.0  # degrees between the fin's swing axis and the model's up
+    size: float | None = None  # Size from Mesh: the scale factor to key (None: no key)
 
     @property
     def fin_path(self) -> str | None:

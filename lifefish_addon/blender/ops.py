@@ -237,14 +237,13 @@ class LIFEFISH_OT_add_school(Operator):
             return {"CANCELLED"}
         seed = 1 + max([o.lifefish.seed for o in scene.objects if o.lifefish.enabled]
                        + [tmpl.lifefish.seed])
-        base = np.array(tmpl.matrix_world)
+        base = _rest_world(tmpl)
         base[:3, 3] = 0
-        sizes = _sizes(scene, tmpl, params.individual.variety, len(spots))
         made = []
-        for k, ((pos, yaw), size) in enumerate(zip(spots, sizes)):
+        for k, (pos, yaw) in enumerate(spots):
             new = _duplicate(tmpl)
             m = Matrix.Translation(pos) @ Matrix.Rotation(yaw, 4, "Z") @ \
-                Matrix.Scale(size, 4) @ Matrix(base.tolist())
+                Matrix(base.tolist())
             new.matrix_world = m
             new.lifefish.enabled = True
             new.lifefish.seed = seed + k
@@ -356,13 +355,16 @@ def _inside_mesh(vol, tank_matrix):
     return inside
 
 
-def _sizes(scene, tmpl, variety: float, count: int) -> np.ndarray:
-    """Each copy's scale: 1 + Variety * U(-1, 1) when the template takes its Size from
-    Mesh (the bake then simulates each copy at its own size), else 1."""
-    if not tmpl.lifefish.size_from_mesh or variety <= 0:
-        return np.ones(count)
-    rng = np.random.default_rng([scene.lifefish.seed, 19])
-    return 1.0 + variety * rng.uniform(-1.0, 1.0, count)
+def _rest_world(tmpl) -> np.ndarray:
+    """The template's world matrix at its own scale: without the size a bake keyed
+    (copies are sized by the bake, each by its own Variety factor)."""
+    m = np.array(tmpl.matrix_world)
+    lf = tmpl.lifefish
+    if lf.baked_scale:
+        now = np.array(tmpl.scale)
+        ratio = np.divide(np.array(lf.rest_scale), now, out=np.ones(3), where=now != 0)
+        m[:3, :3] = m[:3, :3] * ratio
+    return m
 
 
 def _hierarchy_size(obj) -> float:
@@ -383,7 +385,7 @@ def _duplicate(tmpl):
     new.animation_data_clear()
     lf = new.lifefish
     lf.baked, lf.baked_fin_bone, lf.baked_fin_index, lf.created_action = False, "", -1, False
-    lf.baked_bones = ""
+    lf.baked_bones, lf.baked_scale = "", False
     for coll in tmpl.users_collection:
         coll.objects.link(new)
     for child in tmpl.children:

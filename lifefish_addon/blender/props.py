@@ -181,10 +181,13 @@ class LIFEFISH_PG_fish(PropertyGroup):
                                       "Auto: read from its mesh and rest pose)")
     size_from_mesh: BoolProperty(
         name="Size from Mesh", default=True,
-        description="Simulate the fish at its model's own length and thickness, read "
-                    "from its mesh with its scale (each copy's size is its own: Add "
-                    "School scales copies by the Variety). Off: Caudal Fin > Body Length "
-                    "with Variety, and Body Collision > Body Thickness")
+        description="Simulate the fish at its model's length and thickness, read from "
+                    "its mesh in the world (its own and its parents' scale), times its "
+                    "Variety size factor; the bake keys the fish's scale once, at the "
+                    "first frame (its own scale times that factor), so it renders as "
+                    "long as it swims. A fish with scale keys of its own is not rescaled "
+                    "and swims at its mesh length. Off: Caudal Fin > Body Length with "
+                    "Variety, and Body Collision > Body Thickness")
     fin_axis: EnumProperty(name="Fin Axis", items=FIN_AXIS_ITEMS, default="AUTO",
                            description="The fin bone's rotation axis for the side-to-side "
                                        "swing")
@@ -212,6 +215,10 @@ class LIFEFISH_PG_fish(PropertyGroup):
     rest_axis_angle: FloatVectorProperty(size=4, default=(0, 0, 1, 0),
                                          options={"HIDDEN"})
     rest_bone_euler: FloatVectorProperty(size=3, options={"HIDDEN"})
+    # Size from Mesh: the bake keyed the object's scale (one key at the baked range's
+    # first frame) to rest_scale times the fish's size factor.
+    baked_scale: BoolProperty(default=False, options={"HIDDEN"})
+    rest_scale: FloatVectorProperty(size=3, default=(1, 1, 1), options={"HIDDEN"})
     # Body bones (spine, head, pectoral) of the last bake: a JSON list of
     # {bone, index, mode, euler, quaternion, axis_angle}; empty in older files.
     baked_bones: StringProperty(default="", options={"HIDDEN"})

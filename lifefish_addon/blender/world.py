@@ -125,7 +125,8 @@ def rest_basis(obj) -> np.ndarray:
     else:
         rot = Euler(lf.rest_euler, mode)
     loc = Vector(lf.rest_location) + obj.delta_location
-    m = Matrix.LocRotScale(loc, rot.to_matrix(), Vector(obj.scale))
+    scale = lf.rest_scale if lf.baked_scale else obj.scale  # not the keyed size
+    m = Matrix.LocRotScale(loc, rot.to_matrix(), Vector(scale))
     return np.array(m)
 
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from ..core.simulate import SimCancelled
 from . import keys
-from .fish import LOC, OBJECT_CHANNELS, ROT, FishJob, fin_data_path
+from .fish import LOC, OBJECT_CHANNELS, ROT, SCALE_CHANNELS, FishJob, fin_data_path
 
 
 class Plan(Protocol):
@@ -63,6 +63,8 @@ def owned_channels(obj) -> list[tuple[str, int]]:
     if not lf.baked:
         return []
     out = [*OBJECT_CHANNELS, TAKE_TAG]
+    if lf.baked_scale:  # one key, at the baked range's first frame
+        out += SCALE_CHANNELS
     if lf.baked_fin_bone and lf.baked_fin_index >= 0:
         out.append((fin_data_path(lf.baked_fin_bone), lf.baked_fin_index))
     out += [(fin_data_path(r["bone"]), int(r["index"])) for r in baked_bones(obj)]
@@ -72,9 +74,9 @@ def owned_channels(obj) -> list[tuple[str, int]]:
 _STATE_PROPS = ("baked", "baked_range", "baked_fin_bone", "baked_fin_index",
                 "created_action", "prev_rotation_mode", "prev_bone_rotation_mode",
                 "rest_location", "rest_quaternion", "rest_euler", "rest_axis_angle",
-                "rest_bone_euler", "baked_bones")
+                "rest_bone_euler", "baked_bones", "baked_scale", "rest_scale")
 _TRANSFORM = ("rotation_mode", "location", "rotation_quaternion", "rotation_euler",
-              "rotation_axis_angle")
+              "rotation_axis_angle", "scale")
 
 
 def _grab(owner, names) -> dict:
@@ -169,8 +171,9 @@ def _write_fish(job: FishJob, chans: dict, frames: np.ndarray,
         keys.write_channel(obj, path, index, frames, values, replace_ranges=old_range,
                            group=group, curves=curves, interpolation=interpolation)
     for path, index in old_owned:  # a bone channel of an earlier bake no longer baked
-        if (path, index) not in chans and (path, index) != TAKE_TAG:
+        if (path, index) not in chans and (path, index) not in (TAKE_TAG, *SCALE_CHANNELS):
             keys.remove_range(obj, path, index, *old_range[0])
+    _write_scale(obj, job.size, frames[0], curves)
     ends = np.unique(frames[[0, -1]])  # the tag spans the bake, as the action does
     keys.write_channel(obj, *TAKE_TAG, ends, np.zeros(len(ends)), replace_ranges=old_range,
                        group=TAKE_GROUP, curves=curves)
@@ -185,6 +188,31 @@ def _write_fish(job: FishJob, chans: dict, frames: np.ndarray,
     lf.baked_fin_bone = job.fin_bone or ""
     lf.baked_fin_index = job.fin_index if job.fin_bone else -1
     lf.baked_bones = json.dumps(records) if records else ""
+
+
+def _write_scale(obj, size: float | None, first: float, curves) -> None:
+    """Key the object's scale once, at the first baked frame: its own scale (before any
+    bake) times the fish's size factor; or, with no ``size``, take an earlier bake's
+    scale key away and put its own scale back. Only the add-on's one key is replaced
+    (the caller checked the channel has no user keys)."""
+    lf = obj.lifefish
+    old = [(lf.baked_range[0],) * 2] if lf.baked_scale else []
+    if not lf.baked_scale:
+        lf.rest_scale = obj.scale
+    if size is None:
+        if lf.baked_scale:
+            for path, index in SCALE_CHANNELS:
+                keys.remove_range(obj, path, index, *old[0])
+            obj.scale = lf.rest_scale
+            lf.baked_scale = False
+        return
+    value = np.array(lf.rest_scale) * size
+    at = np.array([first], float)
+    for path, index in SCALE_CHANNELS:
+        keys.write_channel(obj, path, index, at, value[index:index + 1],
+                           replace_ranges=old, group="Object Transforms", curves=curves)
+    obj.scale = value
+    lf.baked_scale = True
 
 
 def _restore_bone(obj) -> None:
@@ -224,7 +252,8 @@ class Writer:
         while self.next < len(jobs):
             job, chans = jobs[self.next], self.channels[self.next]
             obj = job.obj
-            wanted = sorted(set(owned_channels(obj)) | set(chans) | {TAKE_TAG})
+            wanted = sorted(set(owned_channels(obj)) | set(chans) | {TAKE_TAG}
+                            | (set(SCALE_CHANNELS) if job.size is not None else set()))
             snap = keys.snapshot(obj, wanted)
             self.done.append((obj, snap, _save_state(obj, _touched_bones(obj, job))))
             _write_fish(job, chans, self.plan.frames, self.plan.interpolation)
@@ -286,6 +315,8 @@ def clear(objects) -> list[str]:
         if obj.rotation_mode != "QUATERNION":  # the mode change converted the values
             obj.rotation_euler = lf.rest_euler
             obj.rotation_axis_angle = lf.rest_axis_angle
+        if lf.baked_scale:
+            obj.scale = lf.rest_scale
         ad = obj.animation_data
         if lf.created_action and ad is not None and ad.action is not None \
                 and keys.action_is_empty(obj):
@@ -300,6 +331,7 @@ def clear(objects) -> list[str]:
         lf.baked_fin_index = -1
         lf.baked_bones = ""
         lf.created_action = False
+        lf.baked_scale = False
         cleared.append(obj.name)
     keys.remove_ids(unused)
     return cleared

@@ -204,14 +204,14 @@ def size_factors(fish: list[FishParams], seed: int, fish_seeds) -> np.ndarray:
     return drawn / np.array([f.fin.body_length for f in fish])
 
 
-def sized(fish: FishParams, length: float, factor: float, thickness: float) -> FishParams:
-    """``fish`` (FishParams) with the Body Length that its size ``factor``
-    (``size_factors``) turns into the model's ``length`` (m), and the model's
+def sized(fish: FishParams, length: float, thickness: float) -> FishParams:
+    """``fish`` (FishParams) with the model's ``length`` (m) as Body Length (each fish
+    then swims at that times its own size factor, ``size_factors``) and the model's
     ``thickness`` (m) as Body Thickness in body lengths (at most 1)."""
     lo, hi = 0.001, 10.0
-    if not lo <= length / factor <= hi:
+    if not lo <= length <= hi:
         raise ValueError(f"the model is {length:.4g} m long, outside the {lo:g}-{hi:g} m "
                          "a body length may be")
     tau = min(1.0, thickness / length)
-    return replace(fish, fin=replace(fish.fin, body_length=float(length / factor)),
+    return replace(fish, fin=replace(fish.fin, body_length=float(length)),
                    collision=replace(fish.collision, thickness=float(tau)))

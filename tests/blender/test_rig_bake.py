@@ -180,7 +180,9 @@ def world_length(obj):
     return float(s.max() - s.min())
 
 
-def test_add_school_sizes_vary_and_each_simulates_as_rendered(lf):
+def test_add_school_copies_keep_the_size_and_the_bake_varies_it(lf):
+    """Copies are made at the template's size; their Variety sizes are the bake's
+    (keyed as scale: test_size_variety.py)."""
     from importlib import import_module
 
     scenes.short_range(end=6)
@@ -189,15 +191,16 @@ def test_add_school_sizes_vary_and_each_simulates_as_rendered(lf):
     bpy.context.view_layer.objects.active = obj
     assert bpy.ops.lifefish.add_school(count=6) == {"FINISHED"}
     fish = sorted((o for o in bpy.data.objects if o.lifefish.enabled), key=lambda o: o.name)
+    for o in fish:
+        assert world_length(o) == pytest.approx(rigs.WORLD_LENGTH, rel=1e-5)
     p = lf.bake.plan(bpy.context.scene, fish)
-    rendered = np.array([world_length(o) for o in fish])
-    assert np.all(np.abs(rendered / rigs.WORLD_LENGTH - 1) <= 0.15 + 1e-6)
-    assert np.ptp(rendered) > 0.05 * rigs.WORLD_LENGTH  # sizes an animator can see
     rng = import_module(lf.pkg.__name__ + ".core.rng")
     traits = import_module(lf.pkg.__name__ + ".core.traits")
     keys = rng.fish_keys(p.seed, np.array([j.seed for j in p.jobs]))
     simulated = traits.per_fish([j.params for j in p.jobs], keys)["body_length"]
-    np.testing.assert_allclose(simulated, rendered, rtol=1e-5)
+    np.testing.assert_allclose([j.size for j in p.jobs], simulated / rigs.WORLD_LENGTH,
+                               rtol=1e-6)
+    assert np.ptp(simulated) > 0.05 * rigs.WORLD_LENGTH
 
 
 def test_without_size_from_mesh_add_school_keeps_the_size(lf):

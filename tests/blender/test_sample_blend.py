@@ -229,3 +229,47 @@ def test_lifefish_settings_stored(blend_path):
             assert lf.params.body.spine_amplitude == pytest.approx(12.0)
             assert lf.params.fin.body_length == pytest.approx(0.065, abs=0.02)
     assert seeds == list(range(12))
+
+
+def _source(socket):
+    """The node feeding an input socket (None when unlinked)."""
+    return socket.links[0].from_node if socket.is_linked else None
+
+
+def _reaches_random(node, depth=4):
+    """Whether ``node`` is, or is fed through at most ``depth`` nodes by, an Object
+    Info node's Random output."""
+    if node is None or depth < 0:
+        return False
+    for inp in node.inputs:
+        for link in inp.links:
+            if link.from_node.type == "OBJECT_INFO" and link.from_socket.name == "Random":
+                return True
+            if _reaches_random(link.from_node, depth - 1):
+                return True
+    return False
+
+
+@pytest.mark.parametrize("material", ["SapphireBlue", "TailYellow"])
+def test_colour_varies_per_fish_within_the_species_range(blend_path, material):
+    """Object Info > Random drives the hue (within +-0.05) and the value (within
+    +-0.3) of a Hue/Saturation/Value node that gives the body its base colour."""
+    mat = bpy.data.materials[material]
+    nodes = mat.node_tree.nodes
+    base = nodes["Principled BSDF"].inputs["Base Color"]
+    hsv = _source(base)
+    assert hsv is not None and hsv.type == "HUE_SAT"
+    for socket, centre, bound in (("Hue", 0.5, 0.05), ("Value", 1.0, 0.3)):
+        remap = _source(hsv.inputs[socket])
+        assert remap is not None and remap.type == "MAP_RANGE"
+        lo, hi = (remap.inputs[k].default_value for k in ("To Min", "To Max"))
+        assert centre - bound <= lo < centre < hi <= centre + bound, socket
+        assert remap.clamp and not remap.inputs["From Min"].is_linked
+        assert (remap.inputs["From Min"].default_value,
+                remap.inputs["From Max"].default_value) == (0.0, 1.0)
+        assert _reaches_random(remap), socket
+    assert hsv.inputs["Saturation"].default_value == pytest.approx(1.0)
+    # every fish is its own object with the material, so each draws its own Random
+    bodies = [bpy.data.objects[a.name + ".Body"] for a in school_armatures()]
+    assert len({b.name for b in bodies}) == 12
+    assert all(material in b.data.materials for b in bodies)
