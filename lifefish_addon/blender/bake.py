@@ -71,7 +71,8 @@ from .write import Writer, baked_bones, clear, owned_channels, write
 
 __all__ = [
     "FIN_WORDS", "FISH_TYPES", "HEAD_WORD", "LOC", "MAX_SDF_CELLS", "NOT_CAUDAL",
-    "OBJECT_CHANNELS", "PECTORAL_WORD", "ROT", "SDF_SPACING", "SPINE_WORD", "BakeError",
+    "OBJECT_CHANNELS", "PECTORAL_WORD", "ROT", "SCALE", "SCALE_CHANNELS", "SDF_SPACING",
+    "SPINE_WORD", "BakeError",
     "BakeJob", "BakeResult", "BoneChannel", "FishJob", "Plan", "Writer", "bake",
     "baked_bones", "body_bones", "bone_side", "channels_for", "clear", "collect",
     "curve_points", "fin_data_path", "find_fin_bone", "fish_params", "frame_range",

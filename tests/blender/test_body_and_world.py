@@ -240,7 +240,8 @@ def test_rig_without_body_bones_bakes_what_it_has(lf):
 
     from blender_env import ADDON
     tag = importlib.import_module(ADDON + ".blender.write").TAKE_TAG
-    assert paths == {*lf.bake.OBJECT_CHANNELS, tag, (FIN, fin_index)}
+    size = lf.bake.SCALE_CHANNELS  # the preset's Variety: the size keyed as scale
+    assert paths == {*lf.bake.OBJECT_CHANNELS, tag, (FIN, fin_index), *size}
     assert o.lifefish.baked_bones == ""
 
 
@@ -271,7 +272,7 @@ def test_body_channels_rebake_and_clear_exactly(lf):
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
     owned = set(lf.bake.owned_channels(o))
     assert {(p, 0) for p in PECT} <= {(p, 0) for p, _ in owned} | {(p, 0) for p in PECT}
-    assert len(owned) == 7 + 1 + 1 + 3 + 1 + 2  # the object, the take tag, the bones
+    assert len(owned) == 7 + 3 + 1 + 1 + 3 + 1 + 2  # the object, its size, the tag, bones
     # Re-bake without pectoral fins: their channels go, their pose comes back.
     o.lifefish.params.body.pectoral_amplitude = 0.0
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
@@ -294,10 +295,10 @@ def test_file_baked_before_body_bones_clears_and_rebakes(lf):
                    body__pectoral_amplitude=0.0)
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
     assert o.lifefish.baked_bones == ""  # what an older file holds
-    assert len(list(lf_curves(o))) == 9  # the object's 7, the take tag, the fin
+    assert len(list(lf_curves(o))) == 12  # the object's 7 and size, the tag, the fin
     scenes.load_preset(lf, o)  # now with a moving body: re-bake adds the bones
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
-    assert len(list(lf_curves(o))) == 9 + 6
+    assert len(list(lf_curves(o))) == 12 + 6
     assert bpy.ops.lifefish.clear_bake() == {"FINISHED"}
     assert o.animation_data is None
     assert all(pb.rotation_mode == "QUATERNION" for pb in o.pose.bones)
