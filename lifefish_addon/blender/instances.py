@@ -77,8 +77,12 @@ def model_mesh(fish, job, unit_scale: float):
 
     fix = mapping.quat_to_matrix(mapping.body_to_model(
         np.array([[1.0, 0, 0, 0]]), job.forward, job.up)[0])
-    basis = Matrix(fix.tolist()).to_4x4() @ Matrix.Diagonal(
-        (*fish.matrix_world.to_scale(), 1.0))
+    scale = np.array(fish.matrix_world.to_scale())
+    lf = fish.lifefish
+    if lf.baked_scale:  # a keyed bake's size on it: the model at its own scale
+        now = np.array(fish.scale)
+        scale *= np.divide(np.array(lf.rest_scale), now, out=np.ones(3), where=now != 0)
+    basis = Matrix(fix.tolist()).to_4x4() @ Matrix.Diagonal((*scale, 1.0))
     parts = _parts(fish)
     if not parts:
         return _placeholder(job.params.fin.body_length / unit_scale)  # body frame already

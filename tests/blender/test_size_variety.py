@@ -154,3 +154,30 @@ def test_a_failed_bake_leaves_scale_and_keys_as_they_were(lf, monkeypatch, baked
     assert scenes.key_differences(keys_before, scenes.all_keys()) == []
     assert [(tuple(o.scale), o.lifefish.baked_scale, tuple(o.lifefish.rest_scale))
             for o in fish] == state
+
+
+def test_an_instanced_rebake_draws_the_model_at_its_own_size(lf):
+    """A fish keyed (its size on its scale) and then baked as an instance: the school's
+    model is drawn from its own scale, so the instance's size factor is not doubled."""
+    from importlib import import_module
+
+    from blender_env import ADDON
+    instances = import_module(ADDON + ".blender.instances")
+    fish = school(lf, 0.15, copies=1)
+    obj = fish[1]
+    scene = bpy.context.scene
+
+    def drawn_length():
+        job = lf.bake.plan(scene, [obj]).jobs[0]
+        me = instances.model_mesh(obj, job, 1.0)
+        try:
+            co = np.array([tuple(v.co) for v in me.vertices])
+            return float(np.ptp(co[:, 0]))  # the body frame's +X is forward
+        finally:
+            bpy.data.meshes.remove(me)
+
+    before = drawn_length()
+    assert before == pytest.approx(rigs.WORLD_LENGTH, rel=1e-3)
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    assert obj.lifefish.baked_scale and abs(obj.scale[0] / obj.lifefish.rest_scale[0] - 1) > 1e-3
+    assert drawn_length() == pytest.approx(before, rel=1e-6)
