@@ -72,3 +72,20 @@ def test_add_school_copies_render_in_their_own_colours(lf, tmp_path):
     for s in slots:  # and each stays the species' blue to yellow: its blue end is blue
         c = s[covered][:, :3]
         assert np.count_nonzero(c[:, 2] > c[:, 0] + 0.1) > 0.3 * len(c)
+
+
+def test_add_school_on_the_sample_gives_each_copy_its_own_body_object(lf):
+    """The sample's rendered mesh is the rig's child: each copy's child is an object of
+    its own (Object Info > Random is per object), on the one shared mesh."""
+    bpy.ops.wm.open_mainfile(filepath=str(SAMPLE))
+    tmpl = bpy.data.objects["SapphireDevil"]
+    bpy.context.view_layer.objects.active = tmpl
+    before = set(bpy.data.objects)
+    assert bpy.ops.lifefish.add_school(count=3) == {"FINISHED"}
+    new = [o for o in bpy.data.objects if o not in before and o.type == "ARMATURE"]
+    bodies = [c for o in new for c in o.children if c.type == "MESH"]
+    assert len(new) == 3 and len(bodies) == 3
+    names = {c.name for c in bodies} | {c.name for c in tmpl.children}
+    assert len(names) == 4  # four objects, four Random values
+    assert {c.data for c in bodies} == {tmpl.children[0].data}
+    assert "SapphireBlue" in bodies[0].data.materials
