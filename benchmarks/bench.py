@@ -159,7 +159,7 @@ def case_bake(n: int, seconds: float, insert_reference: bool,
     import numpy as np
 
     import lifefish_addon
-    from lifefish_addon.blender import bake, keys
+    from lifefish_addon.blender import bake, keys, write
 
     lifefish_addon.register()
     scene, fish = _school(n, seconds, preset)
@@ -170,7 +170,7 @@ def case_bake(n: int, seconds: float, insert_reference: bool,
     t2 = time.perf_counter()
     chans = bake.map_channels(p, res)
     t3 = time.perf_counter()
-    bake.write(p, chans)
+    write.write(p, chans)
     t4 = time.perf_counter()
     n_keys = sum(len(c) for c in chans) * len(p.frames)
     out = {"case": "bake", "preset": preset or "default", "fish": n, "seconds": seconds,

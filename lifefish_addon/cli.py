@@ -336,7 +336,7 @@ COMMANDS = {"simulate": cmd_simulate, "analyze": cmd_analyze, "bake": cmd_bake,
 def _bake_error() -> type:
     """The Blender layer's user-facing error, when bpy is importable."""
     try:
-        from .blender.cli_bpy import BakeError
+        from .blender.errors import BakeError
     except ImportError:
         return CliError
     return BakeError

@@ -114,3 +114,27 @@ def test_no_function_in_the_package_over_80_lines():
                 if lines > MAX_LINES:
                     long.append(f"{path.name}:{node.lineno} {node.name} ({lines} lines)")
     assert not long, f"functions over {MAX_LINES} lines: " + ", ".join(long)
+
+
+def re_exports(path: Path) -> list[str]:
+    """The names a module lists in __all__ without defining them itself."""
+    tree = ast.parse(path.read_text(encoding="utf-8"))
+    own = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef))}
+    own |= {t.id for n in tree.body if isinstance(n, ast.Assign)
+            for t in n.targets if isinstance(t, ast.Name)}
+    listed = [name for n in tree.body if isinstance(n, ast.Assign)
+              and any(isinstance(t, ast.Name) and t.id == "__all__" for t in n.targets)
+              for name in ast.literal_eval(n.value)]
+    return sorted(set(listed) - own)
+
+
+def test_the_blender_layer_re_exports_nothing():
+    """A caller imports a name from the module that holds it (issue 21: no re-exports)."""
+    for path in sorted((PACKAGE / "blender").glob("*.py")):
+        assert re_exports(path) == [], f"{path.name} re-exports {re_exports(path)}"
+
+
+def test_the_re_export_finder_finds_them(tmp_path):
+    mod = tmp_path / "m.py"
+    mod.write_text("from x import y\nz = 1\ndef f():\n    pass\n__all__ = ['y', 'z', 'f']\n")
+    assert re_exports(mod) == ["y"]

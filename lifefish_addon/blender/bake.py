@@ -24,37 +24,22 @@ from ..core.simulate import Food, SimCancelled, SimConfig, simulate
 from . import instances, keys
 from .errors import BakeError
 from .fish import (
-    FIN_WORDS,
-    FISH_TYPES,
-    HEAD_WORD,
     LOC,
-    NOT_CAUDAL,
-    OBJECT_CHANNELS,
-    PECTORAL_WORD,
     ROT,
     SCALE,
     SCALE_CHANNELS,
-    SPINE_WORD,
-    BoneChannel,
     FishJob,
     _fin_for,
     body_bones,
-    bone_side,
     collect,
-    fin_data_path,
     fin_problem,
-    find_fin_bone,
     fish_params,
     grouped,
-    kind,
-    looks_like_fin,
     read_models,
     resolve_axes,
 )
 from .worker import Worker
 from .world import (
-    MAX_SDF_CELLS,
-    SDF_SPACING,
     _sample_frames,
     curve_points,
     frame_range,
@@ -67,20 +52,7 @@ from .world import (
     tank_of,
     unit_scale,
 )
-from .write import Writer, baked_bones, clear, owned_channels, write
-
-__all__ = [
-    "FIN_WORDS", "FISH_TYPES", "HEAD_WORD", "LOC", "MAX_SDF_CELLS", "NOT_CAUDAL",
-    "OBJECT_CHANNELS", "PECTORAL_WORD", "ROT", "SCALE", "SCALE_CHANNELS", "SDF_SPACING",
-    "SPINE_WORD", "BakeError",
-    "BakeJob", "BakeResult", "BoneChannel", "FishJob", "Plan", "Writer", "bake",
-    "baked_bones", "body_bones", "bone_side", "channels_for", "clear", "collect",
-    "curve_points", "fin_data_path", "find_fin_bone", "fish_params", "frame_range",
-    "is_animated", "kind", "looks_like_fin", "map_channels", "obstacle_collection",
-    "obstacle_grid", "owned_channels", "parent_space", "plan", "progress_shares",
-    "rest_basis", "scene_fps",
-    "simulate_plan", "tank_of", "unit_scale", "write",
-]
+from .write import Writer
 
 
 @dataclass

@@ -10,14 +10,15 @@ from pathlib import Path
 import bpy
 
 from ..core.params import list_presets, load_preset
-from .bake import BakeError, bake
+from .bake import bake
 from .blender_log import BlenderLog
+from .errors import BakeError
 from .keys import find_fcurve
 from .props import set_params
 from .sheet import contact_sheet
 from .write import owned_channels
 
-__all__ = ["BakeError", "bake_file", "render_file", "adopt_conventions"]
+__all__ = ["bake_file", "render_file", "adopt_conventions"]
 
 ADDON_PACKAGE = __package__.rpartition(".")[0]
 

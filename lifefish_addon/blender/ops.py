@@ -18,8 +18,12 @@ from ..core.params import ParamError
 from ..core.simulate import SimCancelled
 from ..core.tracks import TrackError, load_tracks
 from . import bake, instances, presets
+from .errors import BakeError
+from .fish import FISH_TYPES, collect, fish_params
 from .props import set_params
 from .worker import Worker
+from .world import tank_of, unit_scale
+from .write import clear
 
 
 def _fish_targets(context) -> list:
@@ -28,7 +32,7 @@ def _fish_targets(context) -> list:
     act = context.active_object
     if act is not None and act not in objs:
         objs.insert(0, act)
-    return [o for o in objs if o.type in bake.FISH_TYPES and o.library is None]
+    return [o for o in objs if o.type in FISH_TYPES and o.library is None]
 
 
 class _Progress:
@@ -96,12 +100,12 @@ class LIFEFISH_OT_bake(_SceneOperator, _TimerModal, Operator):
 
     def _targets(self, context):
         if self.selected_only:
-            return bake.collect(context.scene, context.selected_objects)
+            return collect(context.scene, context.selected_objects)
         return None, []
 
     def _failed(self, e) -> set:
 
-        if isinstance(e, bake.BakeError):
+        if isinstance(e, BakeError):
             self.report({"ERROR"}, str(e))
         elif isinstance(e, SimCancelled):
             self.report({"WARNING"}, "Bake cancelled: nothing was changed")
@@ -177,7 +181,7 @@ class LIFEFISH_OT_clear_bake(_SceneOperator, Operator):
 
     def execute(self, context):
         pool = context.selected_objects if self.selected_only else context.scene.objects
-        cleared = bake.clear([o for o in pool if o.lifefish.baked])
+        cleared = clear([o for o in pool if o.lifefish.baked])
         cleared += instances.clear(list(pool))  # instanced schools: the objects and copies
         if not cleared:
             self.report({"WARNING"}, "Nothing to clear: no baked fish"
@@ -213,7 +217,7 @@ class LIFEFISH_OT_add_school(Operator):
     @classmethod
     def poll(cls, context):
         obj = context.active_object
-        if obj is None or obj.type not in bake.FISH_TYPES:
+        if obj is None or obj.type not in FISH_TYPES:
             cls.poll_message_set("Select a template fish (an armature or mesh) first")
             return False
         return True
@@ -226,13 +230,13 @@ class LIFEFISH_OT_add_school(Operator):
         scene, tmpl = context.scene, context.active_object
         try:
             if tmpl.library is not None:
-                raise bake.BakeError(f"Template '{tmpl.name}' is linked from a library: "
+                raise BakeError(f"Template '{tmpl.name}' is linked from a library: "
                                      "make it local first")
-            us = bake.unit_scale(scene)
-            tank = bake.tank_of(scene, us)
-            params = bake.fish_params(tmpl)
+            us = unit_scale(scene)
+            tank = tank_of(scene, us)
+            params = fish_params(tmpl)
             spots = self._spots(scene, tmpl, tank, us, params.fin.body_length)
-        except (bake.BakeError, ParamError) as e:
+        except (BakeError, ParamError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
         seed = 1 + max([o.lifefish.seed for o in scene.objects if o.lifefish.enabled]
@@ -272,7 +276,7 @@ class LIFEFISH_OT_add_school(Operator):
         if self.density <= 0 and not self.volume and self.count <= SCATTER_MAX:
             half = tank.size / (2 * us) - spacing / 2
             if np.any(half <= 0):
-                raise bake.BakeError(f"The tank is too small for '{tmpl.name}' "
+                raise BakeError(f"The tank is too small for '{tmpl.name}' "
                                      f"({size:.3g} units long): make the tank bigger or "
                                      "the fish smaller")
             out = _scatter(np.random.default_rng(scene.lifefish.seed), m, half, spacing,
@@ -287,7 +291,7 @@ class LIFEFISH_OT_add_school(Operator):
         if self.volume:
             vol = bpy.data.objects.get(self.volume)
             if vol is None or vol.type != "MESH":
-                raise bake.BakeError(f"Volume '{self.volume}' is not a mesh object: "
+                raise BakeError(f"Volume '{self.volume}' is not a mesh object: "
                                      "choose a closed mesh (or clear Volume)")
             inside = _inside_mesh(vol, m)
         if tank.round:
@@ -298,7 +302,7 @@ class LIFEFISH_OT_add_school(Operator):
                                              if self.density > 0 else 0.0),
                                inside=inside, taken=taken_local)
         except ValueError as e:
-            raise bake.BakeError(f"Add School ('{tmpl.name}', {size:.3g} units long): "
+            raise BakeError(f"Add School ('{tmpl.name}', {size:.3g} units long): "
                                  f"{e}") from None
         world = local @ m[:3, :3].T + m[:3, 3]
         return list(zip(world, rng.uniform(-math.pi, math.pi, len(world)).tolist()))
@@ -455,9 +459,9 @@ class LIFEFISH_OT_preset_add(_NeedsFish, Operator):
     def execute(self, context):
         obj = context.active_object
         try:
-            params = bake.fish_params(obj)
+            params = fish_params(obj)
             path = presets.save_user(self.name, params)
-        except (bake.BakeError, ParamError, OSError) as e:
+        except (BakeError, ParamError, OSError) as e:
             self.report({"ERROR"}, f"Preset not saved: {e}")
             return {"CANCELLED"}
         obj.lifefish.preset = path.stem

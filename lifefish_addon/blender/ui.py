@@ -6,9 +6,12 @@ import bpy
 import numpy as np
 from bpy.types import Menu, Panel
 
+from ..core import rig
 from ..core.params import GROUPS, MODULES, param_table
-from . import presets
+from . import bake, fish, presets
+from .errors import BakeError
 from .props import GROUP_LABELS
+from .world import unit_scale
 
 CRUISE_TEXT = ("Cruise holds the speed: no translational drag, while turning still "
                "decays by rotational drag (3.3.3). It has no parameters of its own; its "
@@ -148,14 +151,11 @@ def _model_lines(obj, context) -> list[str]:
     """What the fish's mesh says (read at the current pose), for the Fish panel:
     'Mesh: Forward +Y, Up +Z, 80.0 x 8.0 x 17.6 mm' (length, width, height) and, for a
     rig, the fin's swing axis and tilt. Empty when there is nothing to read."""
-    from ..core import rig
-    from . import bake, fish
-
     lines: list[str] = []
     try:
         points = fish.model_points(obj, context.view_layer.depsgraph)
         model = fish.read_model(obj, points, bake.rest_matrix(obj),
-                                bake.unit_scale(context.scene))
+                                unit_scale(context.scene))
         if model is None:
             return []
         lines.append(f"Mesh: {model.summary()}")
@@ -163,7 +163,7 @@ def _model_lines(obj, context) -> list[str]:
         if obj.type != "ARMATURE":
             return lines
         name = fish.find_fin_bone(obj)
-    except bake.BakeError as e:
+    except BakeError as e:
         return lines + [str(e)[:90]]
     m = np.array(obj.data.bones[name].matrix_local)
     index, _sign, tilt = rig.swing(m, forward, up)

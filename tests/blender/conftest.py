@@ -46,7 +46,8 @@ class Addon:
 
     def __init__(self, pkg):
         self.pkg = pkg
-        for name in ("bake", "keys", "props", "presets", "cli_bpy", "ops"):
+        for name in ("bake", "errors", "fish", "keys", "props", "presets", "cli_bpy", "ops",
+                     "world", "write"):
             setattr(self, name, importlib.import_module(f"{ADDON}.blender.{name}"))
         self.mapping = importlib.import_module(f"{ADDON}.core.mapping")
         self.simulate = importlib.import_module(f"{ADDON}.core.simulate")

@@ -259,7 +259,7 @@ def test_save_and_reopen_keeps_settings_and_keys(lf, tmp_path):
     f1 = bpy.data.objects["Fish.001"]
     assert f1.lifefish.enabled and f1.lifefish.preset == "p4"
     p4 = lf.params.load_preset("p4")
-    got = lf.bake.fish_params(f1).to_dict()
+    got = lf.fish.fish_params(f1).to_dict()
     assert {g: got[g] for g in lf.params.GROUPS} == {g: p4.to_dict()[g]
                                                      for g in lf.params.GROUPS}
     assert scenes.same_keys(keys, scenes.all_keys())
@@ -333,7 +333,7 @@ def test_wall_warning_names_the_fish_only_when_it_shows(lf):
     assert not any("pressed against" in w for w in res.warnings)
     blind = fish[1]  # a fish that cannot see the walls swims into them
     lf.props.set_params(blind.lifefish.params,
-                        lf.bake.fish_params(blind).replace("senses", view_range=0.0))
+                        lf.fish.fish_params(blind).replace("senses", view_range=0.0))
     res = lf.bake.bake(bpy.context.scene)
     (w,) = [w for w in res.warnings if "pressed against" in w]
     assert f"'{blind.name}'" in w and "View Range" in w

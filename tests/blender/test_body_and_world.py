@@ -55,7 +55,7 @@ def test_obstacle_mesh_is_never_entered(lf):
     fish = school(lf, 16, avoid=(c, r))
     p = lf.bake.plan(bpy.context.scene, fish)
     assert p.obstacles is not None and p.sdf_spacing == pytest.approx(0.01, rel=0.15)
-    assert p.obstacles.values.size <= lf.bake.MAX_SDF_CELLS
+    assert p.obstacles.values.size <= lf.world.MAX_SDF_CELLS
     # The grid is a signed distance: negative at the centre, about the radius there.
     d0, _ = p.obstacles.sample(c[None])
     assert d0[0] == pytest.approx(-r, abs=0.01)
@@ -89,7 +89,7 @@ def test_obstacle_collection_default_only_until_chosen(lf):
     scenes.sphere(location=tuple(CENTRE + [0.3, 0, 0]), radius=0.04)
     fish = school(lf, 1, avoid=(CENTRE + [0.3, 0, 0], 0.04))
     scene = bpy.context.scene
-    assert lf.bake.obstacle_collection(scene) == bpy.data.collections["Obstacles"]
+    assert lf.world.obstacle_collection(scene) == bpy.data.collections["Obstacles"]
     scene.lifefish.obstacles = None  # the user clears it: no obstacles
     assert scene.lifefish.obstacles_chosen
     assert lf.bake.plan(scene, fish).obstacles is None
@@ -240,8 +240,8 @@ def test_rig_without_body_bones_bakes_what_it_has(lf):
 
     from blender_env import ADDON
     tag = importlib.import_module(ADDON + ".blender.write").TAKE_TAG
-    size = lf.bake.SCALE_CHANNELS  # the preset's Variety: the size keyed as scale
-    assert paths == {*lf.bake.OBJECT_CHANNELS, tag, (FIN, fin_index), *size}
+    size = lf.fish.SCALE_CHANNELS  # the preset's Variety: the size keyed as scale
+    assert paths == {*lf.fish.OBJECT_CHANNELS, tag, (FIN, fin_index), *size}
     assert o.lifefish.baked_bones == ""
 
 
@@ -270,13 +270,13 @@ def test_body_channels_rebake_and_clear_exactly(lf):
                             tuple(b.rotation_euler)) for b in o.pose.bones}
     user = scenes.all_keys([o])
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
-    owned = set(lf.bake.owned_channels(o))
+    owned = set(lf.write.owned_channels(o))
     assert {(p, 0) for p in PECT} <= {(p, 0) for p, _ in owned} | {(p, 0) for p in PECT}
     assert len(owned) == 7 + 3 + 1 + 1 + 3 + 1 + 2  # the object, its size, the tag, bones
     # Re-bake without pectoral fins: their channels go, their pose comes back.
     o.lifefish.params.body.pectoral_amplitude = 0.0
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
-    assert not any("pectoral" in p for p, _ in lf.bake.owned_channels(o))
+    assert not any("pectoral" in p for p, _ in lf.write.owned_channels(o))
     assert not any("pectoral" in fc.data_path for fc in lf_curves(o))
     assert pb.rotation_mode == "QUATERNION"
     assert tuple(pb.rotation_quaternion) == pytest.approx((0.9, 0.1, 0.2, 0.0))

@@ -201,7 +201,7 @@ def test_baked_layout_is_one_action_per_fish(lf):
             assert ad.action_slot is not None and len(action.slots) == 1
         curves = list(lf.keys.channelbag_fcurves(obj))
         assert {(fc.data_path, fc.array_index) for fc in curves} >= \
-            set(lf.bake.OBJECT_CHANNELS) | {_tag()}
+            set(lf.fish.OBJECT_CHANNELS) | {_tag()}
         assert any(fc.data_path == f'pose.bones["{TAIL}"].rotation_euler' for fc in curves)
         for other in fish:
             if other is not obj:

@@ -139,8 +139,8 @@ def test_bad_frame_range_and_frame_rate(lf):
     st = bpy.context.scene.lifefish
     st.use_frame_range, st.frame_start, st.frame_end = True, 10, 5
     bake_error("Frame range 10-5 ends before it starts")
-    with pytest.raises(lf.bake.BakeError, match="not usable"):
-        lf.bake.scene_fps(SimpleNamespace(render=SimpleNamespace(fps=0, fps_base=1.0)))
+    with pytest.raises(lf.errors.BakeError, match="not usable"):
+        lf.world.scene_fps(SimpleNamespace(render=SimpleNamespace(fps=0, fps_base=1.0)))
 
 
 @pytest.mark.parametrize("where,value,msg", [

@@ -179,6 +179,6 @@ def test_cli_bake_file_adopts_the_sample_conventions(installed, tmp_path):
 
 def test_cli_bake_file_reports_clear_errors(installed, tmp_path):
     cli = __import__(installed.__name__ + ".blender.cli_bpy", fromlist=["x"])
-    bake_mod = __import__(installed.__name__ + ".blender.bake", fromlist=["x"])
-    with pytest.raises(bake_mod.BakeError, match="no such .blend file"):
+    errors = __import__(installed.__name__ + ".blender.errors", fromlist=["x"])
+    with pytest.raises(errors.BakeError, match="no such .blend file"):
         cli.bake_file(tmp_path / "missing.blend")

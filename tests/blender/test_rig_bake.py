@@ -162,7 +162,7 @@ def test_auto_forward_with_up_along_it_is_an_error(lf):
     scenes.short_range(end=6)
     obj, _parent, _tank = rigs.animator_rig()
     obj.lifefish.up_axis = "NEG_Y"
-    with pytest.raises(lf.bake.BakeError, match="Forward Auto reads \\+Y from the mesh"):
+    with pytest.raises(lf.errors.BakeError, match="Forward Auto reads \\+Y from the mesh"):
         lf.bake.bake(bpy.context.scene)
 
 
@@ -220,6 +220,6 @@ def test_a_model_scaled_larger_than_the_tank_is_refused(lf):
     scenes.tank()
     fish = scenes.armature_fish()
     fish.scale = (0.6 / 0.065,) * 3  # a 0.6 m model
-    with pytest.raises(lf.bake.BakeError, match="fish 'Fish' .*larger than the tank"):
+    with pytest.raises(lf.errors.BakeError, match="fish 'Fish' .*larger than the tank"):
         lf.bake.bake(bpy.context.scene)
     assert fish.animation_data is None

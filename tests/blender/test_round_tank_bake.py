@@ -37,18 +37,18 @@ def test_auto_shape_reads_a_cylinder_mesh_as_a_cylinder_and_a_box_as_a_box(lf, c
     scene = bpy.context.scene
     assert scene.lifefish.tank_shape == "AUTO"
     cylinder_tank(cap_centres=caps)
-    tank = lf.bake.tank_of(scene, 1.0)
+    tank = lf.world.tank_of(scene, 1.0)
     assert tank.shape == "cylinder" and tank.radius == pytest.approx(RADIUS)
     assert tank.size[2] == pytest.approx(HEIGHT)
     np.testing.assert_allclose(tank.matrix[:3, 3], [0, 0, HEIGHT / 2], atol=1e-9)
     scene.lifefish.tank_shape = "BOX"
-    assert lf.bake.tank_of(scene, 1.0).shape == "box"
+    assert lf.world.tank_of(scene, 1.0).shape == "box"
     scenes.tank()  # the box test tank, Auto: still a box
     scene.lifefish.tank_shape = "AUTO"
-    assert lf.bake.tank_of(scene, 1.0).shape == "box"
+    assert lf.world.tank_of(scene, 1.0).shape == "box"
     scene.lifefish.tank_shape = "CYLINDER"  # a box's bounds as a cylinder: x != y
-    with pytest.raises(lf.bake.BakeError, match="equal x and y"):
-        lf.bake.tank_of(scene, 1.0)
+    with pytest.raises(lf.errors.BakeError, match="equal x and y"):
+        lf.world.tank_of(scene, 1.0)
 
 
 def test_a_squashed_cylinder_is_a_box_on_auto_and_refused_as_a_cylinder(lf):
@@ -56,14 +56,14 @@ def test_a_squashed_cylinder_is_a_box_on_auto_and_refused_as_a_cylinder(lf):
     obj = cylinder_tank()
     obj.scale = (1.0, 0.5, 1.0)  # an oval: not a cylinder once scaled
     bpy.context.view_layer.update()
-    assert lf.bake.tank_of(scene, 1.0).shape == "box"
+    assert lf.world.tank_of(scene, 1.0).shape == "box"
     scene.lifefish.tank_shape = "CYLINDER"
-    with pytest.raises(lf.bake.BakeError, match="RoundTank.*equal x and y"):
-        lf.bake.tank_of(scene, 1.0)
+    with pytest.raises(lf.errors.BakeError, match="RoundTank.*equal x and y"):
+        lf.world.tank_of(scene, 1.0)
     obj.scale = (2.0, 2.0, 1.0)  # scaled equally: a cylinder of twice the radius
     bpy.context.view_layer.update()
     scene.lifefish.tank_shape = "AUTO"
-    assert lf.bake.tank_of(scene, 1.0).radius == pytest.approx(2 * RADIUS)
+    assert lf.world.tank_of(scene, 1.0).radius == pytest.approx(2 * RADIUS)
 
 
 def test_fish_baked_in_a_round_tank_stay_inside_it(lf):
@@ -98,7 +98,7 @@ def test_a_fish_in_the_bounds_corner_is_outside_a_round_tank(lf):
     o = scenes.empty_fish("Corner", location=(0.27, 0.27, 0.1))  # in the box, not the disc
     scenes.load_preset(lf, o, "sapphire_devil")
     bpy.context.view_layer.update()
-    with pytest.raises(lf.bake.BakeError, match="outside the tank"):
+    with pytest.raises(lf.errors.BakeError, match="outside the tank"):
         lf.bake.plan(scene, [o])
     scene.lifefish.tank_shape = "BOX"
     assert lf.bake.plan(scene, [o]).tank.shape == "box"
