@@ -9,15 +9,10 @@ tests/optional.py).
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from optional import missing
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools"))
-import fetch_recordings  # noqa: E402
-
-sys.path.pop(0)
+from tests.optional import missing
+from tools import fetch_recordings
 
 CACHE = fetch_recordings.CACHE
 SMALL = "test_trajectories_idtrackerai_with_border.npy"  # 8 fish, 28 fps, round arena

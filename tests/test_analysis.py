@@ -8,9 +8,9 @@ import sys
 
 import numpy as np
 import pytest
-from optional import require
 
 from lifefish_addon.core import analysis
+from tests.optional import require
 
 # ------------------------------------------------------------------ helpers
 

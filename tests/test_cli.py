@@ -133,12 +133,10 @@ def test_real_fish_examples_run_as_written(tmp_path):
     folder; run once, in the Python without bpy (the two fits take about a minute)."""
     if "bpy" in sys.modules or __import__("importlib").util.find_spec("bpy"):
         pytest.skip("run once, in the numpy-only Python")
-    import judge
-    import recordings
-    from judge import missed
-
     from lifefish_addon.core import tracks
     from lifefish_addon.core.params import load_preset
+    from tests import judge, recordings
+    from tests.judge import missed
 
     recordings.wheel()  # skips without network and cache
     page = "docs/REAL_FISH.md"

@@ -185,11 +185,7 @@ def test_avoidance_is_deterministic_and_order_independent():
 
 
 def test_every_preset_to_ship_has_a_body_and_avoids_others():
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
-    import make_presets
+    from tools import make_presets
 
     for name, fp in make_presets.PRESETS.items():
         assert 0.15 <= fp.collision.thickness <= 0.4, name

@@ -7,11 +7,11 @@ import sys
 
 import numpy as np
 import pytest
-from optional import require
-from recordings import LARGE, SMALL, recording
 
 from lifefish_addon import cli, discriminate
 from lifefish_addon.core import tracks, walk, windows
+from tests.optional import require
+from tests.recordings import LARGE, SMALL, recording
 
 BLM = 0.035
 

@@ -1,17 +1,17 @@
 """The docs: generated parts current, commands and links that exist, no machine paths,
 every equation code in the package documented, and the panel figure."""
 
+import os
 import re
 import sys
 from pathlib import Path
 
+import pytest
+
+from lifefish_addon.core.params import GROUPS, param_table
+from tools import param_docs
+
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tools"))
-
-import param_docs  # noqa: E402
-import pytest  # noqa: E402
-
-from lifefish_addon.core.params import GROUPS, param_table  # noqa: E402
 
 
 def test_parameter_reference_is_current():
@@ -124,13 +124,14 @@ def test_panel_figure_lists_every_group_and_field_of_the_real_definitions(tmp_pa
     import subprocess
 
     pytest.importorskip("matplotlib")
-    probe = ("import json, sys; sys.path.insert(0, sys.argv[1]); import panel_figure as f; "
-             "panels = f.layout(); f.main(['--out', sys.argv[2]]); "
+    probe = ("import json, sys; from tools import panel_figure as f; "
+             "panels = f.layout(); f.main(['--out', sys.argv[1]]); "
              "print(json.dumps({'bpy': 'bpy' in sys.modules, 'panels': [[p.title, p.group, "
              "[lab for r in p.rows for _k, lab, _v in r.items]] for p in panels]}))")
     png = tmp_path / "img" / "panel.png"
-    run = subprocess.run([sys.executable, "-c", probe, str(ROOT / "tools"), str(png)],
-                         capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    run = subprocess.run([sys.executable, "-c", probe, str(png)], capture_output=True,
+                         text=True, timeout=300, cwd=tmp_path,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert run.returncode == 0, run.stderr
     got = json.loads(run.stdout.strip().splitlines()[-1])
     assert not got["bpy"], "the figure must not need bpy"

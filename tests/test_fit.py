@@ -10,13 +10,13 @@ import json
 
 import numpy as np
 import pytest
-from judge import SEEDS, missed, reached_by_most
-from recordings import LARGE, SMALL, recording
 
 from lifefish_addon import cli
 from lifefish_addon.core import analysis, fit, tracks
 from lifefish_addon.core.params import load_preset
 from lifefish_addon.core.simulate import SimConfig, Tank, simulate
+from tests.judge import SEEDS, missed, reached_by_most
+from tests.recordings import LARGE, SMALL, recording
 
 BLM = 0.035
 # Within tolerance now (fit on the first half, simulated against the second half) with

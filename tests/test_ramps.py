@@ -1,15 +1,10 @@
 """Thrust and drag ramps (R1-R2): exact switch at 0, linear blend, brakes of 0.1 s+."""
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from lifefish_addon.core import ramps
-
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
-import make_presets  # noqa: E402
+from tools import make_presets
 
 DT = 1.0 / 60.0
 

@@ -15,7 +15,8 @@ import sys
 
 import numpy as np
 import pytest
-import reference_cases as rc
+
+from tests import reference_cases as rc
 
 CASES = list(rc.cases())
 
@@ -88,7 +89,8 @@ AVX512 = (rc.ROOT / "tests" / "data" / "avx512_kernels.txt").read_text().strip()
 
 
 _AVX_RUN = """
-import json, numpy as np, reference_cases as rc
+import json, numpy as np
+from tests import reference_cases as rc
 try:
     from numpy._core._multiarray_umath import __cpu_features__ as cpu
 except ImportError:  # numpy 1
@@ -106,7 +108,7 @@ def test_the_references_hold_with_the_avx512_kernels_off():
     """The AVX2 kernels move the floats (on an AVX-512 machine the bits differ, so the
     switch took effect) and every case still matches its reference to the tolerance."""
     env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=AVX512,
-               PYTHONPATH=os.pathsep.join([str(rc.ROOT / "tests"), str(rc.ROOT)]))
+               PYTHONPATH=str(rc.ROOT))
     run = subprocess.run([sys.executable, "-c", _AVX_RUN], env=env, capture_output=True,
                          text=True, timeout=600)
     assert run.returncode == 0, run.stderr

@@ -233,7 +233,7 @@ def test_the_trajectorytools_arenas_are_round_and_fitted_in_a_cylinder_if_they_h
     radius. The 8-fish recording's do not (a third of its samples lie over 0.5 BL
     outside, up to 2.7 BL): that border is not the water's edge, and the fit keeps the
     box around it."""
-    from recordings import recording
+    from tests.recordings import recording
 
     rec = tracks.load_tracks(recording(name, tmp_path), body_length_m=L)
     cx, cy, r = rec.round_arena()

@@ -8,11 +8,11 @@ import pickle
 
 import numpy as np
 import pytest
-from optional import require
-from recordings import LARGE, PLAIN, SMALL, recording
 
 from lifefish_addon import cli
 from lifefish_addon.core import analysis, tracks
+from tests.optional import require
+from tests.recordings import LARGE, PLAIN, SMALL, recording
 
 BLM = 0.035
 

@@ -3,17 +3,13 @@ no body inside another, the tank used, few hard containments, the same accelerat
 statistics at any frame rate (tools/viewer_metrics.py measures them). The brake's
 half-time per preset is in tests/test_ramps.py."""
 
-import sys
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
-import viewer_metrics as vm  # noqa: E402
-
-from lifefish_addon.core.params import load_preset  # noqa: E402
+from lifefish_addon.core.params import load_preset
+from tools import viewer_metrics as vm
 
 # The viewer targets are validations of whole runs: the full tier runs them.
 pytestmark = pytest.mark.slow

@@ -1,14 +1,11 @@
 """The viewer metrics of tools/viewer_metrics.py on runs with known answers."""
 
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
-import viewer_metrics as vm  # noqa: E402
+from tools import viewer_metrics as vm
 
 
 def synthetic(T=10, fps=10.0):
