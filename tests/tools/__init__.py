@@ -1,0 +1,1 @@
+"""The scripts of tools/ and benchmarks/, on inputs with known answers."""
