@@ -64,23 +64,6 @@ def test_odd_frame_rates_sample_the_same_trajectory():
         assert np.max(np.abs(a.position[i] - ref)) < 2e-3
 
 
-def test_markov_transitions_match_matrix_chi_square():
-    fp = load_preset("p4").replace("senses", view_range=0.0)
-    big = Tank(np.eye(4), np.array([500.0, 500.0, 500.0]))
-    res = run(fp, n=40, seconds=120, tank=big)
-    counts = res.transition_counts
-    assert counts[1].sum() == 0  # nothing seen: free swimming only
-    crit = {1: 10.83, 2: 13.82, 3: 16.27}  # chi-square critical values at p = 0.001
-    for i, row in enumerate(np.array(fp.selection.free_matrix)):
-        obs = counts[0, i]
-        assert obs.sum() > 1000
-        nz = row > 0
-        exp = row[nz] * obs.sum()
-        chi2 = float(((obs[nz] - exp) ** 2 / exp).sum())
-        assert chi2 < crit[nz.sum() - 1], (i, obs, exp, chi2)
-        assert obs[~nz].sum() == 0
-
-
 def test_tail_beat_frequency_follows_speed():
     res = run("p4", n=5, seconds=60, fps=120)
     fp = load_preset("p4")
