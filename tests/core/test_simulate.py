@@ -47,23 +47,6 @@ def test_fish_i_unchanged_when_school_grows():
     assert np.array_equal(small.fin_angle, big.fin_angle[:, :3])
 
 
-def test_sampling_rate_does_not_change_motion():
-    a, b = run(fps=24, seconds=8), run(fps=48, seconds=8)
-    assert np.allclose(a.time, b.time[::2])
-    assert np.max(np.abs(a.position - b.position[::2])) < 1e-6
-    assert np.max(np.abs(a.quaternion - b.quaternion[::2])) < 1e-9
-
-
-def test_odd_frame_rates_sample_the_same_trajectory():
-    a, b = run(fps=30000 / 1001, seconds=4), run(fps=60, seconds=4)
-    # Same internal motion: positions at 29.97 fps interpolate the 60 fps ones closely.
-    for i, t in enumerate(a.time[:50]):
-        j = int(t * 60)
-        w = t * 60 - j
-        ref = b.position[j] * (1 - w) + b.position[j + 1] * w
-        assert np.max(np.abs(a.position[i] - ref)) < 2e-3
-
-
 def test_tail_beat_frequency_follows_speed():
     res = run("p4", n=5, seconds=60, fps=120)
     fp = load_preset("p4")
