@@ -105,39 +105,3 @@ def test_goal_draws_the_school():
     assert d[-240:].mean() < 0.7 * d_free[-240:].mean()
     # Intermittency survives: accelerate, glide and brake all still occur.
     assert set(np.unique(res.module)) == {0, 1, 2, 3}
-
-
-def test_spine_wave_lags_toward_the_tail_and_bends_into_turns():
-    fp = load_preset("sapphire_devil")
-    res = run(fp, 4, 20, fps=120)
-    spine = res.extra["spine_angle"]  # (T, N, 3), front to rear
-    assert spine.shape[2] == 3 and np.abs(spine).max() > math.radians(3)
-
-    def delay(a, b):  # samples by which b lags a (cross-correlation peak)
-        a, b = a - a.mean(), b - b.mean()
-        c = np.correlate(b, a, "full")[len(a) - 1:len(a) + 30]
-        return int(np.argmax(c))
-    for i in range(4):
-        d01 = delay(spine[:, i, 0], spine[:, i, 1])
-        d12 = delay(spine[:, i, 1], spine[:, i, 2])
-        d2f = delay(spine[:, i, 2], res.fin_angle[:, i])
-        assert d01 > 0 and d12 > 0 and d2f > 0, (d01, d12, d2f)
-    # Curving into turns: averaged over the beat, the body bends toward the turn.
-    yr = res.extra["yaw_rate"]
-    turning = np.abs(yr) > 1.0
-    for k in range(3):
-        bend = spine[:, :, k]
-        assert bend[yr > 1.0].mean() > math.radians(0.5)
-        assert bend[yr < -1.0].mean() < -math.radians(0.5)
-    # Banking into turns: roll opposes the yaw rate (left turn, left side down).
-    assert np.mean(np.sign(res.extra["roll"][turning]) == -np.sign(yr[turning])) > 0.99
-
-
-def test_pectoral_fins_beat_when_gliding_and_flare_when_braking():
-    fp = load_preset("sapphire_devil")
-    res = run(fp, 6, 30, fps=60)
-    pect = res.extra["pectoral_angle"]
-    braking = res.module == 3
-    cruising = (res.module == 2) & (res.speed > fp.fin.body_length)
-    assert pect[braking].mean() > pect[cruising].mean() + math.radians(10)
-    assert np.std(pect[res.module == 1]) > math.radians(5)

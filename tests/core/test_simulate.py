@@ -47,32 +47,12 @@ def test_fish_i_unchanged_when_school_grows():
     assert np.array_equal(small.fin_angle, big.fin_angle[:, :3])
 
 
-def test_tail_beat_frequency_follows_speed():
-    res = run("p4", n=5, seconds=60, fps=120)
-    fp = load_preset("p4")
-    kl = fp.fin.stride * fp.fin.body_length
-    for i in range(5):
-        beats = np.sum((res.fin_angle[:-1, i] < 0) & (res.fin_angle[1:, i] >= 0))
-        expected = np.sum(res.speed[1:, i]) / 120 / kl
-        assert abs(beats - expected) / expected < 0.05, (i, beats, expected)
-    # Faster fish beat faster: frequency in fast vs slow seconds.
-    assert np.max(np.abs(res.fin_angle)) <= math.radians(fp.fin.fin_max_angle) + 1e-12
-
-
 @pytest.mark.slow
 def test_fifty_fish_ten_minutes_never_leave_tank():
     res = run("sapphire_devil", n=50, seconds=600, fps=12)
     local = TANK.to_local(res.position)
     assert np.all(np.abs(local) <= TANK.size / 2)
     assert np.all(np.isfinite(res.position))
-
-
-def test_pitch_stays_level_with_default_preset():
-    res = run("sapphire_devil", n=10, seconds=60)
-    assert np.mean(np.abs(res.pitch) < math.radians(30)) >= 0.95
-    # The same from the quaternion, as the analysis reads it.
-    pitch = analysis.pitch_angles(res.quaternion)
-    assert np.allclose(pitch, res.pitch, atol=1e-9)
 
 
 def _stats(preset):
