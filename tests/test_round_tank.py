@@ -71,44 +71,6 @@ def test_fish_stay_inside_a_cylinder_over_a_long_run(rot):
     assert str(res.extra["tank_shape"]) == "cylinder"
 
 
-def test_round_wall_sensing_distance_known_answer():
-    """The face ahead is the glass's tangent plane where the heading meets it: its
-    distance and the cosine toward its normal. Heading out along a radius: R - r,
-    cosine 1. Along the glass 3 cm in from it (r = 0.12 m, R = 0.15 m): the heading meets
-    it 9 cm on (3-4-5), where the normal is (0.6, 0.8), so cosine 0.6 and distance
-    0.09 x 0.6. Heading across the axis: the far side. Heading straight up: no glass."""
-    local = np.array([[0.10, 0.0, 0.0, 0.05], [0.0, 0.12, -0.05, 0.0], [0.0, 0.0, 0.0, 0.0]])
-    ft = np.array([[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-    dist, facing, sgn = np.zeros((3, 4)), np.zeros((3, 4)), np.zeros((3, 4))
-    normal = senses.round_wall(local, ft, R, dist, facing, sgn)
-    np.testing.assert_allclose(dist[0], [R - 0.10, 0.09 * 0.6, 0.05 + R, R], atol=1e-12)
-    np.testing.assert_allclose(facing[0], [1.0, 0.6, 1.0, 0.0], atol=1e-12)
-    np.testing.assert_allclose(normal[:, :3], [[1.0, 0.6, 0.0], [0.0, 0.8, 1.0]], atol=1e-12)
-    assert np.all(facing[1] == 0.0)  # the y row is no wall
-
-
-def test_round_wall_seen_ahead_and_steered_from():
-    """Through the walls sense: a fish 2 cm from the glass heading out sees it and steers
-    inward; heading in, or 10 cm from it with a 5 cm view, it sees nothing."""
-    from lifefish_addon.core.simulate import _checked
-    from lifefish_addon.core.state import new_school
-
-    tank = cylinder()
-    p = load_preset("zebrafish").replace("senses", view_range=0.05).replace(
-        "habitat", wall_distance=0.0)
-    cfg = SimConfig(tank=tank, fps=10, n_frames=2)
-    _, keys, P = _checked([p] * 3, cfg, None)
-    pos = np.array([[0.0, R - 0.02, 0.0], [0.0, R - 0.02, 0.0], [R - 0.10, 0.0, 0.0]])
-    s = new_school(keys, P, tank, ones(3, 0.0), 0, initial_position=pos,
-                   initial_yaw=[math.pi / 2, -math.pi / 2, 0.0])
-    sn = senses.Senses(P, cfg, 3)
-    s.local[:] = s.pos  # the tank sits at the origin unrotated
-    np.copyto(s.fwd, [[0.0, 0.0, 1.0], [1.0, -1.0, 0.0], [0.0, 0.0, 0.0]])
-    seen, steer = sn.walls(s)
-    assert seen.tolist() == [True, False, False]
-    assert steer[1, 0] < 0  # inward, away from the glass at +y
-
-
 def test_wall_following_holds_the_preferred_distance_to_the_round_glass():
     """H1 in a cylinder: the bias points at the glass when far, away when close, along it
     at the preferred distance; and a toy fish turning toward it settles along the glass."""

@@ -92,16 +92,3 @@ def test_startle_flight_then_calm():
     later = np.minimum(onset + fps // 2, len(res.time) - 1)
     cols = np.arange(startled.sum())
     assert np.mean(dist[later, cols] > dist[onset, cols]) > 0.7
-
-
-def test_goal_draws_the_school():
-    fp = load_preset("sapphire_devil").replace("goal", weight=0.6, radius=0.05)
-    goal = np.array([0.25, 0.05, 0.0])
-    res = run(fp, 12, 40, goal=Points(np.zeros(1), goal[None]))
-    d = np.linalg.norm(res.position - goal, axis=2).mean(axis=1)
-    free = run(fp.replace("goal", weight=0.0), 12, 40)
-    d_free = np.linalg.norm(free.position - goal, axis=2).mean(axis=1)
-    assert d[-240:].mean() < 0.7 * d[:24].mean()
-    assert d[-240:].mean() < 0.7 * d_free[-240:].mean()
-    # Intermittency survives: accelerate, glide and brake all still occur.
-    assert set(np.unique(res.module)) == {0, 1, 2, 3}

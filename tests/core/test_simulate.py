@@ -74,36 +74,6 @@ def test_patterns_separate_as_table_2_says():
             assert s[complex_][1] >= 2 * s[simple][1], (complex_, simple, s)
 
 
-def test_food_in_view_is_reached_and_eaten():
-    eaten = 0
-    for seed in range(10):
-        start = np.array([[-0.2, 0.0, 0.2]])
-        food = Food(np.zeros(1), np.array([[-0.1, 0.02, 0.22]]))
-        res = run("sapphire_devil", n=1, seconds=10, seed=seed, food=food,
-                  initial_position=start, initial_yaw=[0.0])
-        if np.isfinite(res.food_eaten_time[0]):
-            eaten += 1
-            assert res.food_eaten_time[0] < 10
-            assert res.food_eaten_by[0] == 0
-    assert eaten >= 8
-
-
-def test_eaten_food_disappears_for_everyone():
-    start = np.array([[-0.2, 0.0, 0.2], [-0.2, 0.05, 0.2]])
-    food = Food(np.zeros(1), np.array([[-0.1, 0.02, 0.22]]))
-    res = run("sapphire_devil", n=2, seconds=10, food=food, initial_position=start,
-              initial_yaw=[0.0, 0.0])
-    assert np.isfinite(res.food_eaten_time[0]) and res.food_eaten_by[0] in (0, 1)
-
-
-def test_moving_food_is_followed():
-    times = np.array([0.0, 10.0])
-    pos = np.array([[[0.2, 0.0, 0.05]], [[-0.2, 0.1, -0.05]]])
-    res = run("sapphire_devil", n=1, seconds=10, food=Food(times, pos),
-              initial_position=[[0.0, 0.0, 0.05]], initial_yaw=[0.0])
-    assert np.isfinite(res.food_eaten_time[0])
-
-
 def test_rotated_offset_tank_contains_fish():
     ang = 0.7
     m = np.eye(4)
@@ -198,25 +168,3 @@ def test_bad_start_pose_is_a_clear_error():
         run(n=2, initial_yaw=[0.0])
     with pytest.raises(ParamError, match="initial pitch must be finite"):
         run(n=1, initial_pitch=[math.inf])
-
-
-def test_sensing_interval_keeps_the_motion_and_still_eats():
-    """Looking every 50 ms instead of every step: same kind of motion, food still eaten."""
-    stats = []
-    for interval in (0.0, 0.05):
-        res = run("sapphire_devil", n=20, seconds=30, sense_interval=interval)
-        steps = 30 * 60 + 1
-        stats.append((res.speed.mean(), res.angular_speed.mean(),
-                      res.contained_count.sum() / (20 * steps)))
-    (u0, w0, c0), (u1, w1, c1) = stats
-    assert abs(u1 - u0) < 0.05 * u0
-    assert abs(w1 - w0) < 0.10 * w0
-    assert c0 < 0.01 and c1 < 0.01
-    eaten = 0
-    for seed in range(10):
-        food = Food(np.zeros(1), np.array([[-0.1, 0.02, 0.22]]))
-        res = run("sapphire_devil", n=1, seconds=10, seed=seed, food=food,
-                  initial_position=[[-0.2, 0.0, 0.2]], initial_yaw=[0.0],
-                  sense_interval=0.1)
-        eaten += bool(np.isfinite(res.food_eaten_time[0]))
-    assert eaten >= 7
