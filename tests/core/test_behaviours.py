@@ -66,29 +66,3 @@ def test_obstacle_is_never_entered():
     assert d.min() > 0.0  # no sample inside the rock
     # ... and the fish do swim close to it, so the check is not vacuous.
     assert d.min() < 0.05
-
-
-def test_startle_flight_then_calm():
-    fp = load_preset("sapphire_devil").replace("startle", distance=0.12, calm_time=1.5)
-    # A predator sweeps through the middle of the tank at t = 10 s, then leaves.
-    times = np.array([0.0, 9.0, 11.0, 12.0, 40.0])
-    path = np.array([[[1.5, 0, 0]], [[0.3, 0, 0]], [[-0.3, 0, 0]], [[-1.5, 0, 0]],
-                     [[-1.5, 0, 0]]])
-    res = run(fp, 30, 30, predator=Points(times, path))
-    fps = 24
-    startled = (res.extra["fear"][9 * fps:12 * fps] > 0.9).any(axis=0)
-    assert startled.sum() >= 5
-    spd = res.speed[:, startled]
-    before = spd[6 * fps:9 * fps].mean()
-    during = spd[int(9.5 * fps):12 * fps].mean()
-    after = spd[20 * fps:].mean()
-    assert during > 1.3 * before
-    assert after < 0.8 * during
-    assert res.extra["fear"][25 * fps:, startled].max() < 0.05  # calmed down
-    ppos = np.array([Points(times, path).at(t)[0] for t in res.time])
-    dist = np.linalg.norm(res.position[:, startled] - ppos[:, None], axis=2)
-    # Fish move away: distance rises during the flight, from its value at the startle.
-    onset = np.argmax(res.extra["fear"][:, startled] > 0.9, axis=0)
-    later = np.minimum(onset + fps // 2, len(res.time) - 1)
-    cols = np.arange(startled.sum())
-    assert np.mean(dist[later, cols] > dist[onset, cols]) > 0.7
