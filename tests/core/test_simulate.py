@@ -142,25 +142,6 @@ def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
         assert err.startswith("lifefish: error:") and "\n" not in err
 
 
-@settings(max_examples=25, deadline=None)
-@given(force=st.floats(0.0005, 0.02), a_phi=st.floats(0, 89), a_theta=st.floats(0, 89),
-       radius=st.floats(0.005, 0.5), max_speed=st.floats(0.01, 1.0),
-       max_w=st.floats(0.1, 20), interval=st.floats(0.02, 2.0), seed=st.integers(0, 999))
-def test_property_valid_params_stay_physical(force, a_phi, a_theta, radius, max_speed,
-                                             max_w, interval, seed):
-    fp = FishParams.from_dict({
-        "accelerate": {"force": force, "a_phi": a_phi, "a_theta": a_theta,
-                       "body_radius": radius},
-        "actuator": {"max_speed": max_speed, "max_angular_speed": max_w},
-        "selection": {"decision_interval": interval}})
-    res = run(fp, n=3, seconds=8, seed=seed)
-    assert np.all(np.isfinite(res.position)) and np.all(np.isfinite(res.quaternion))
-    assert np.all(res.speed >= 0) and np.all(res.speed <= max_speed + 1e-12)
-    assert np.all(res.angular_speed <= max_w + 1e-9)
-    assert np.allclose(np.linalg.norm(res.quaternion, axis=2), 1.0)
-    assert np.all(np.abs(TANK.to_local(res.position)) <= TANK.size / 2)
-
-
 def test_bad_start_pose_is_a_clear_error():
     with pytest.raises(ParamError, match="initial positions must be finite"):
         run(n=1, initial_position=[[math.nan, 0, 0]])

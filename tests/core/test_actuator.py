@@ -1,0 +1,157 @@
+"""Layer 4, the actuator (core/actuator.py): the accelerate module's force (eqs. 3-11),
+drag in glide, cruise and brake (eqs. 12-16), and the physical limits of speed and turn
+rate, on single steps with known answers and on whole runs."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from lifefish_addon.core import rng
+from lifefish_addon.core.actuator import Actuator
+from lifefish_addon.core.params import FishParams, load_preset
+from lifefish_addon.core.state import ACCELERATE, BRAKE, CRUISE, GLIDE, School
+from lifefish_addon.core.traits import DEG, per_fish
+from tests.simulation import TANK, run
+
+DT = 1 / 60
+
+
+def _acting(module, n=3, frightened=False, **groups):
+    """An Actuator of P4 without variety, ramp, pulse or glass brake (the paper's
+    actuator) and a school of ``n`` fish in ``module``, level, free swimming."""
+    fp = (load_preset("p4").replace("individual", variety=0.0)
+          .replace("actuator", ramp_time=0.0).replace("accelerate", pulse_time=0.0)
+          .replace("habitat", wall_brake=0.0))
+    for group, fields in groups.items():
+        fp = fp.replace(group, **fields)
+    P = per_fish([fp] * n, rng.fish_keys(0, np.arange(n)))
+    act = Actuator(P, DT, n, frightened, TANK)
+    s = School(n, 0)
+    s.module[:] = module
+    np.equal(s.module, ACCELERATE, out=s.acc)
+    s.any_acc = bool(s.acc.any())
+    s.cos_yaw[:], s.cos_pitch[:] = 1.0, 1.0
+    s.sin_yaw[:], s.sin_pitch[:] = 0.0, 0.0
+    act.set_module(s)
+    return act, s, fp
+
+
+def test_thrust_along_the_body_when_the_draws_are_zero():
+    """theta = phi = 90 degrees (eqs. 3-4 with R(a) = 0, level): the whole force drives
+    forward (eq. 7), du = F dt / m (eqs. 8, 10), and no torque turns the fish."""
+    act, s, fp = _acting(ACCELERATE)
+    act.thrust(s)
+    a = fp.accelerate
+    np.testing.assert_allclose(s.speed, a.force * DT / a.mass, rtol=1e-12)
+    np.testing.assert_allclose(s.w, 0.0, atol=1e-15)
+
+
+def test_a_drawn_phi_splits_the_force_into_thrust_and_a_turn():
+    """R(a_phi) = +30 degrees: phi = 120 degrees; forward F sin(phi) (eq. 7) and a yaw
+    torque F cos(phi) to the fish's left (eq. 5, paper x is right), dw = torque dt / I
+    with I = m r^2 (eqs. 9, 11). R(a_theta) = +30 degrees pitches it down (eq. 6)."""
+    act, s, fp = _acting(ACCELERATE)
+    s.r_phi[:] = [30 * DEG, -30 * DEG, 0.0]
+    s.r_theta[:] = [0.0, 0.0, 30 * DEG]
+    act.thrust(s)
+    a = fp.accelerate
+    gain_v, gain_w = a.force * DT / a.mass, a.force * DT / (a.mass * a.body_radius ** 2)
+    s60 = math.sin(math.radians(120))
+    np.testing.assert_allclose(s.speed, [gain_v * s60, gain_v * s60, gain_v * s60],
+                               rtol=1e-12)
+    np.testing.assert_allclose(s.w_yaw, [0.5 * gain_w, -0.5 * gain_w, 0.0], rtol=1e-12,
+                               atol=1e-15)
+    np.testing.assert_allclose(s.w_pitch, [0.0, 0.0, -0.5 * gain_w], atol=1e-15 * gain_w)
+
+
+def test_the_force_direction_stays_within_89_degrees_of_straight():
+    """R(a_phi) = +-100 degrees is held at phi = 90 +- 89 degrees: almost all of the force
+    turns the fish, sin(1 degree) of it drives it forward."""
+    act, s, fp = _acting(ACCELERATE, n=2)
+    s.r_phi[:] = [100 * DEG, -100 * DEG]
+    act.thrust(s)
+    a = fp.accelerate
+    gain_v, gain_w = a.force * DT / a.mass, a.force * DT / (a.mass * a.body_radius ** 2)
+    one = math.radians(1.0)
+    np.testing.assert_allclose(s.speed, gain_v * math.sin(one), rtol=1e-9)
+    np.testing.assert_allclose(s.w_yaw, [gain_w * math.cos(one), -gain_w * math.cos(one)],
+                               rtol=1e-9)
+
+
+@pytest.mark.parametrize("module, b_v, b_w", [(GLIDE, 1.0, 1.0), (CRUISE, 0.0, 1.0),
+                                               (BRAKE, None, None), (ACCELERATE, 0.0, 0.0)])
+def test_drag_is_cd_rho_u2_s_over_two_in_each_module(module, b_v, b_w):
+    """One step of drag on u = 0.2 m/s and w = 3 rad/s: u (1 - D_v dt u^2) with
+    D_v = C_D rho S_v / 2 (eqs. 12-13) times the module's factor: glide 1, cruise 0,
+    brake B_v (eq. 15), accelerate 0; the turn rate alike with S_w and B_w (eq. 14, 16)."""
+    act, s, fp = _acting(module)
+    if module == BRAKE:
+        b_v, b_w = fp.brake.b_v, fp.brake.b_w
+    s.speed[:], s.w_yaw[:], s.w_pitch[:] = 0.2, 3.0, 0.0
+    act.drag(s)
+    g = fp.glide
+    dv, dw = g.c_d * g.rho * g.area_v / 2, g.c_d * g.rho * g.area_w / 2
+    np.testing.assert_allclose(s.speed, 0.2 * (1 - min(b_v * dv * DT * 0.04, 1.0)),
+                               rtol=1e-12)
+    np.testing.assert_allclose(s.w_yaw, 3.0 * (1 - min(b_w * dw * DT * 9.0, 1.0)),
+                               rtol=1e-12)
+
+
+def test_drag_never_reverses_the_motion():
+    """D dt is held at 1 at most: a huge drag stops the fish, never turns it back."""
+    act, s, fp = _acting(BRAKE, brake={"b_v": 1000.0, "b_w": 1000.0})
+    s.speed[:], s.w_yaw[:] = 5.0, 50.0
+    g = fp.glide
+    assert 1000 * g.c_d * g.rho * min(g.area_v * 25, g.area_w * 2500) / 2 * DT > 1
+    act.drag(s)
+    np.testing.assert_array_equal(s.speed, 0.0)
+    np.testing.assert_array_equal(s.w_yaw, 0.0)
+
+
+def test_limits_hold_speed_within_zero_and_the_maximum_and_scale_the_turn_rate():
+    act, s, fp = _acting(CRUISE)
+    top, w_max = fp.actuator.max_speed, fp.actuator.max_angular_speed
+    s.speed[:] = [-0.1, 0.5 * top, 3 * top]
+    s.w_yaw[:] = [0.0, 3 * w_max, 0.1 * w_max]
+    s.w_pitch[:] = [0.0, 4 * w_max, 0.0]
+    act.limit(s)
+    np.testing.assert_allclose(s.speed, [0.0, 0.5 * top, top], rtol=1e-12)
+    # the turn rate is scaled, its direction kept: (3, 4) -> (0.6, 0.8) w_max
+    np.testing.assert_allclose(s.w_yaw, [0.0, 0.6 * w_max, 0.1 * w_max], rtol=1e-12)
+    np.testing.assert_allclose(s.w_pitch, [0.0, 0.8 * w_max, 0.0], rtol=1e-12)
+
+
+def test_fear_raises_the_force_and_the_speed_limit():
+    """A frightened fish (fear 1) pushes with boost x F and may swim speed_boost x the
+    maximum speed; at fear 0 both are the preset's."""
+    act, s, fp = _acting(ACCELERATE, n=2, frightened=True, startle={"distance": 0.1})
+    s.fear[:] = [1.0, 0.0]
+    act.thrust(s)
+    st_ = fp.startle
+    np.testing.assert_allclose(s.speed[0], st_.boost * s.speed[1], rtol=1e-12)
+    top = fp.actuator.max_speed
+    s.speed[:] = 10 * top
+    act.limit(s)
+    np.testing.assert_allclose(s.speed, [st_.speed_boost * top, top], rtol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(force=st.floats(0.0005, 0.02), a_phi=st.floats(0, 89), a_theta=st.floats(0, 89),
+       radius=st.floats(0.005, 0.5), max_speed=st.floats(0.01, 1.0),
+       max_w=st.floats(0.1, 20), interval=st.floats(0.02, 2.0), seed=st.integers(0, 999))
+def test_property_valid_params_stay_physical(force, a_phi, a_theta, radius, max_speed,
+                                             max_w, interval, seed):
+    fp = FishParams.from_dict({
+        "accelerate": {"force": force, "a_phi": a_phi, "a_theta": a_theta,
+                       "body_radius": radius},
+        "actuator": {"max_speed": max_speed, "max_angular_speed": max_w},
+        "selection": {"decision_interval": interval}})
+    res = run(fp, n=3, seconds=8, seed=seed)
+    assert np.all(np.isfinite(res.position)) and np.all(np.isfinite(res.quaternion))
+    assert np.all(res.speed >= 0) and np.all(res.speed <= max_speed + 1e-12)
+    assert np.all(res.angular_speed <= max_w + 1e-9)
+    assert np.allclose(np.linalg.norm(res.quaternion, axis=2), 1.0)
+    assert np.all(np.abs(TANK.to_local(res.position)) <= TANK.size / 2)
