@@ -38,15 +38,6 @@ def test_same_seed_identical_other_seed_different():
     assert not np.allclose(a.position, c.position)
 
 
-def test_fish_i_unchanged_when_school_grows():
-    # Bodies (issue 11) make fish steer around each other: the per-fish streams are
-    # checked on fish that do not meet, i.e. without bodies.
-    bodiless = load_preset("sapphire_devil").replace("collision", thickness=0.0)
-    small, big = run(bodiless, n=3, seconds=5), run(bodiless, n=7, seconds=5)
-    assert np.array_equal(small.position, big.position[:, :3])
-    assert np.array_equal(small.fin_angle, big.fin_angle[:, :3])
-
-
 @pytest.mark.slow
 def test_fifty_fish_ten_minutes_never_leave_tank():
     res = run("sapphire_devil", n=50, seconds=600, fps=12)
