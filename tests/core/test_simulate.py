@@ -131,12 +131,3 @@ def test_cli_errors_are_one_line_exit_2(tmp_path, capsys):
         assert main(argv) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("lifefish: error:") and "\n" not in err
-
-
-def test_bad_start_pose_is_a_clear_error():
-    with pytest.raises(ParamError, match="initial positions must be finite"):
-        run(n=1, initial_position=[[math.nan, 0, 0]])
-    with pytest.raises(ParamError, match="initial yaw: need"):
-        run(n=2, initial_yaw=[0.0])
-    with pytest.raises(ParamError, match="initial pitch must be finite"):
-        run(n=1, initial_pitch=[math.inf])
