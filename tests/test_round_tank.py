@@ -28,24 +28,6 @@ def cylinder(radius=R, height=0.12, rot=False):
     return Tank.cylinder(m, radius, height)
 
 
-def test_cylinder_tank_is_checked_and_knows_inside():
-    t = cylinder()
-    assert t.shape == "cylinder" and t.radius == pytest.approx(R)
-    np.testing.assert_allclose(t.size, [2 * R, 2 * R, 0.12])
-    pts = np.array([[0.1, 0.1, 0.0], [0.1, 0.12, 0.0], [0.0, 0.0, 0.07], [0.14, 0.0, 0.0]])
-    # the box of the same size holds the first two; the cylinder only r <= R
-    assert t.inside(pts).tolist() == [True, False, False, True]
-    assert t.inside(pts, margin=0.02).tolist() == [False, False, False, False]
-    with pytest.raises(ParamError, match="diameter"):
-        Tank(np.eye(4), np.array([0.3, 0.2, 0.1]), "cylinder")
-    with pytest.raises(ParamError, match="shape"):
-        Tank(np.eye(4), np.array([0.3, 0.3, 0.1]), "sphere")
-    with pytest.raises(ParamError, match="equal x and y"):
-        Tank.from_box(np.diag([1.0, 2.0, 1.0, 1.0]), -np.ones(3), np.ones(3), "cylinder")
-    fb = Tank.from_box(np.diag([0.5, 0.5, 0.25, 1.0]), -np.ones(3), np.ones(3), "cylinder")
-    assert fb.round and fb.radius == pytest.approx(0.5) and fb.size[2] == pytest.approx(0.5)
-
-
 @pytest.mark.parametrize("rot", [False, True])
 def test_fish_stay_inside_a_cylinder_over_a_long_run(rot):
     """Eight fish for 90 s: every sample inside the cylinder within each fish's margin

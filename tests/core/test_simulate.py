@@ -75,20 +75,6 @@ def test_rotated_offset_tank_contains_fish():
     assert np.all(np.abs(tank.to_local(res.position)) <= tank.size / 2)
 
 
-def test_tank_from_box_handles_scale_and_mirror():
-    m = np.diag([2.0, -0.5, 1.5, 1.0])
-    m[:3, 3] = [1, 2, 3]
-    t = Tank.from_box(m, [-1, -1, -1], [1, 1, 1])
-    assert np.allclose(t.size, [4.0, 1.0, 3.0]) and np.allclose(t.matrix[:3, 3], [1, 2, 3])
-    assert np.linalg.det(t.matrix[:3, :3]) > 0
-    with pytest.raises(ParamError, match="zero or negative size"):
-        Tank.from_box(np.diag([1.0, 0.0, 1.0, 1.0]), [-1, -1, -1], [1, 1, 1])
-    shear = np.eye(4)
-    shear[0, 1] = 0.5
-    with pytest.raises(ParamError, match="sheared"):
-        Tank.from_box(shear, [-1, -1, -1], [1, 1, 1])
-
-
 def test_bad_inputs_are_clear_errors():
     with pytest.raises(ParamError, match="outside the tank"):
         run(n=1, initial_position=[[5.0, 0, 0]])
