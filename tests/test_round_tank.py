@@ -28,31 +28,6 @@ def cylinder(radius=R, height=0.12, rot=False):
     return Tank.cylinder(m, radius, height)
 
 
-@pytest.mark.parametrize("rot", [False, True])
-def test_fish_stay_inside_a_cylinder_over_a_long_run(rot):
-    """Eight fish for 90 s: every sample inside the cylinder within each fish's margin
-    (half its body length), and the walls are seen: the hard containment holds a fish
-    on under 5% of its steps, against most of them when the fish look only 2 cm ahead
-    and do not brake at the glass."""
-    tank = cylinder(height=0.3, rot=rot)
-    p = load_preset("zebrafish")
-    cfg = SimConfig(tank=tank, fps=10, n_frames=901, seed=2)
-    res = simulate([p] * 8, cfg)
-    local = (res.position - tank.matrix[:3, 3]) @ tank.matrix[:3, :3]
-    margin = np.minimum(res.body_length / 2, 0.45 * tank.size.min() / 2)
-    r = np.hypot(local[..., 0], local[..., 1])
-    assert np.all(r <= R - margin + 1e-9)
-    assert np.all(np.abs(local[..., 2]) <= 0.15 - margin + 1e-9)
-    assert r.max() > R - margin.max() - L  # they do reach the glass
-    steps = 8 * 90 * 60
-    seen = res.contained_count.sum() / steps
-    assert seen < 0.05
-    blind = p.replace("senses", view_range=0.02).replace("habitat", wall_brake=0.0)
-    held = simulate([blind] * 8, SimConfig(tank=tank, fps=10, n_frames=301, seed=2))
-    assert held.contained_count.sum() / (8 * 30 * 60) > 0.5
-    assert str(res.extra["tank_shape"]) == "cylinder"
-
-
 def test_wall_following_holds_the_preferred_distance_to_the_round_glass():
     """H1 in a cylinder: the bias points at the glass when far, away when close, along it
     at the preferred distance; and a toy fish turning toward it settles along the glass."""

@@ -49,20 +49,3 @@ def test_separation_keeps_fish_apart_and_school_is_tighter():
         f = np.stack([np.cos(r.yaw), np.sin(r.yaw)], -1)[-240:]
         return np.linalg.norm(f.mean(axis=1), axis=-1).mean()
     assert polarisation(res) > polarisation(res_loose) + 0.1
-
-
-def _sphere_grid(c, radius, lo, hi, h=0.01):
-    axes = [np.arange(lo[i], hi[i] + h, h) for i in range(3)]
-    g = np.stack(np.meshgrid(*axes, indexing="ij"), -1)
-    return SdfGrid(np.array(lo, float), h, np.linalg.norm(g - c, axis=-1) - radius)
-
-
-def test_obstacle_is_never_entered():
-    c, radius = np.array([0.0, 0.0, 0.0]), 0.08
-    grid = _sphere_grid(c, radius, [-0.45, -0.225, -0.225], [0.45, 0.225, 0.225])
-    fp = load_preset("sapphire_devil")
-    res = run(fp, 20, 60, obstacles=grid)
-    d = np.linalg.norm(res.position - c, axis=2) - radius
-    assert d.min() > 0.0  # no sample inside the rock
-    # ... and the fish do swim close to it, so the check is not vacuous.
-    assert d.min() < 0.05

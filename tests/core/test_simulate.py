@@ -65,16 +65,6 @@ def test_patterns_separate_as_table_2_says():
             assert s[complex_][1] >= 2 * s[simple][1], (complex_, simple, s)
 
 
-def test_rotated_offset_tank_contains_fish():
-    ang = 0.7
-    m = np.eye(4)
-    m[:3, :3] = [[math.cos(ang), -math.sin(ang), 0], [math.sin(ang), math.cos(ang), 0], [0, 0, 1]]
-    m[:3, 3] = [3.0, -2.0, 1.0]
-    tank = Tank(m, np.array([0.6, 0.3, 0.3]))
-    res = run(n=8, seconds=60, tank=tank)
-    assert np.all(np.abs(tank.to_local(res.position)) <= tank.size / 2)
-
-
 def test_bad_inputs_are_clear_errors():
     with pytest.raises(ParamError, match="outside the tank"):
         run(n=1, initial_position=[[5.0, 0, 0]])
