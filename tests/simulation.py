@@ -13,6 +13,7 @@ import numpy as np
 
 from lifefish_addon.core.params import load_preset
 from lifefish_addon.core.simulate import SimConfig, Tank, simulate
+from lifefish_addon.core.traits import per_fish
 
 TANK = Tank(np.eye(4), np.array([0.9, 0.45, 0.45]))  # the sample tank, 90 x 45 x 45 cm
 L = 0.035  # a zebrafish's body length (m), in the round tank
@@ -40,3 +41,14 @@ def cylinder(radius=R, height=0.12, rot=False):
         m[:3, :3] = [[math.cos(a), -math.sin(a), 0], [math.sin(a), math.cos(a), 0], [0, 0, 1]]
         m[:3, 3] = [0.4, -1.0, 0.2]
     return Tank.cylinder(m, radius, height)
+
+
+def tetra_school(n=30, seed=1):
+    """``n`` neon tetras at random in a 20 cm cube, heading anywhere: positions and
+    headings (n, 3) and their per-fish parameters."""
+    rng = np.random.default_rng(seed)
+    pos = rng.uniform(-0.1, 0.1, (n, 3))
+    fwd = rng.normal(size=(n, 3))
+    fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
+    P = per_fish([load_preset("neon_tetra")] * n, np.arange(n, dtype=np.uint64))
+    return pos, fwd, P

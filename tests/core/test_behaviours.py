@@ -1,20 +1,17 @@
-"""Behaviours beyond the paper, each measured: schooling, obstacles, startle, goal, body."""
-
-import math
+"""Behaviours beyond the paper (core/behaviours.py): separation, alignment and
+attraction, measured on whole runs; the metric and topological rules against their
+references; blocked and grid computations against dense ones."""
 
 import numpy as np
+import pytest
 
+from lifefish_addon.core import behaviours
+from lifefish_addon.core.behaviours import social_direction, social_topological
+from lifefish_addon.core.neighbours import k_nearest
 from lifefish_addon.core.params import load_preset
-from lifefish_addon.core.simulate import Points, SdfGrid, SimConfig, Tank, simulate
-
-TANK = Tank(np.eye(4), np.array([0.9, 0.45, 0.45]))
-
-
-def run(fp, n, seconds, seed=0, fps=24, **kw):
-    cfg_kw = {k: kw.pop(k) for k in ("obstacles", "predator", "goal") if k in kw}
-    cfg = SimConfig(tank=kw.pop("tank", TANK), fps=fps, n_frames=int(seconds * fps) + 1,
-                    seed=seed, **cfg_kw)
-    return simulate([fp] * n, cfg, **kw)
+from lifefish_addon.core.traits import per_fish
+from tests.simulation import run
+from tests.simulation import tetra_school as school
 
 
 def pair_min_distance(position):
@@ -22,16 +19,6 @@ def pair_min_distance(position):
     n = position.shape[1]
     d[:, np.arange(n), np.arange(n)] = np.inf
     return d.min()
-
-
-def test_paper_presets_have_new_behaviours_off():
-    for name in ("p1", "p2", "p3", "p4"):
-        fp = load_preset(name)
-        assert fp.schooling.separation == fp.schooling.alignment == 0
-        assert fp.schooling.attraction == 0
-        assert fp.startle.distance == 0 and fp.goal.weight == 0
-        assert fp.body.spine_amplitude == 0 and fp.body.pectoral_amplitude == 0
-        assert fp.body.turn_bend == 0 and fp.body.bank == 0
 
 
 def test_separation_keeps_fish_apart_and_school_is_tighter():
@@ -49,3 +36,102 @@ def test_separation_keeps_fish_apart_and_school_is_tighter():
         f = np.stack([np.cos(r.yaw), np.sin(r.yaw)], -1)[-240:]
         return np.linalg.norm(f.mean(axis=1), axis=-1).mean()
     assert polarisation(res) > polarisation(res_loose) + 0.1
+
+
+
+def test_topological_rule_with_every_fish_picked_is_the_metric_rule():
+    pos, fwd, P = school()
+    n = len(pos)
+    cos_fov = np.cos(np.radians(P["fov"]) / 2.0)
+    see_all = P["fov"] >= 360.0
+    picked, _ = k_nearest(pos, n - 1)
+    assert (picked >= 0).all()
+    metric = social_direction(pos, fwd, P, cos_fov, see_all)
+    topo = social_topological(pos, fwd, P, cos_fov, see_all, picked)
+    assert np.abs(metric).max() > 0.1
+    np.testing.assert_allclose(topo, metric, rtol=1e-9, atol=1e-12)
+
+
+def test_topological_rule_heeds_only_the_k_nearest():
+    pos, fwd, P = school()
+    cos_fov, see_all = np.full(len(pos), -1.0), np.ones(len(pos), bool)
+    picked, _ = k_nearest(pos, 3)
+    far = picked.copy()
+    far[:, 2] = -1  # forget the third nearest: the result must change
+    a = social_topological(pos, fwd, P, cos_fov, see_all, picked)
+    b = social_topological(pos, fwd, P, cos_fov, see_all, far)
+    assert not np.allclose(a, b)
+
+
+def test_social_direction_blocks_give_the_same_answer(monkeypatch):
+    rng = np.random.default_rng(5)
+    n = 300
+    pos = rng.normal(0, 0.1, (n, 3))
+    fwd = rng.normal(size=(n, 3))
+    fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
+    P, cos_half, see_all = _school_params(n)
+    whole = behaviours.social_direction(pos, fwd, P, cos_half, see_all, block=n)
+    assert np.abs(whole).max() > 0.5
+    for block in (1, 7, 128):
+        got = behaviours.social_direction(pos, fwd, P, cos_half, see_all, block=block)
+        np.testing.assert_allclose(got, whole, atol=1e-12)
+    assert n > behaviours.GRID_ABOVE  # separation came from grid pairs: same as dense
+    near = 2 * P["min_distance"] * P["body_length"]
+    assert np.count_nonzero(behaviours._away(pos, fwd, P, cos_half, see_all, near).any(1)) > 20
+    monkeypatch.setattr(behaviours, "GRID_ABOVE", 10 ** 9)
+    dense = behaviours.social_direction(pos, fwd, P, cos_half, see_all)
+    np.testing.assert_allclose(dense, whole, atol=1e-12)
+    # Against the direct sums for one fish: sum_j w_ij (p_j - p_i) over the fish it sees.
+    i = 0
+    rel = pos - pos[i]
+    d = np.linalg.norm(rel, axis=1)
+    d[i] = np.inf
+    seen = (d < P["neighbour_range"][i]) & (see_all[i] | (rel @ fwd[i] / d > cos_half[i]))
+    assert seen.sum() > 5
+    centre = rel[seen].mean(axis=0)
+    heading = fwd[seen].mean(axis=0)
+    close = seen & (d < 2 * P["min_distance"][i] * P["body_length"][i])
+    away = -(rel[close] / d[close, None] ** 2).sum(axis=0)
+    unit = behaviours.unit
+    expect = (P["separation"][i] * unit(away) + P["alignment"][i] * unit(heading)
+              + P["attraction"][i] * unit(centre))
+    np.testing.assert_allclose(whole[i], expect, atol=1e-12)
+
+
+def _school_params(n):
+    fp = load_preset("neon_tetra")
+    from lifefish_addon.core import rng
+    P = per_fish([fp] * n, rng.fish_keys(0, np.arange(n)))
+    cos_half = np.cos(np.radians(P["fov"]) / 2)
+    return P, cos_half, P["fov"] >= 360
+
+
+def _dense_separate(pos, min_dist):
+    """The minimum-distance push written out with (n, n) arrays, as a reference."""
+    rel = pos[:, None, :] - pos[None, :, :]  # rel[i, j] = p_i - p_j
+    d = np.linalg.norm(rel, axis=2)
+    need = np.maximum(min_dist[:, None], min_dist[None, :])
+    np.fill_diagonal(d, np.inf)
+    deficit = np.where(d < need, need - d, 0.0)
+    dirs = np.where(d[:, :, None] > 1e-12, rel / np.maximum(d, 1e-12)[:, :, None],
+                    np.sign(np.arange(len(pos))[:, None] - np.arange(len(pos))[None, :]
+                            )[:, :, None] * np.array([0.0, 0.0, 1.0]))
+    k = np.maximum((deficit > 0).sum(axis=1), 1)[:, None]
+    push = np.einsum("ij,ijk->ik", deficit * 0.5, dirs) / np.sqrt(k)
+    return pos + push, deficit.any(axis=1)
+
+
+@pytest.mark.parametrize("grid", [True, False])
+def test_separate_matches_the_dense_reference(monkeypatch, grid):
+    rng = np.random.default_rng(7)
+    n = behaviours.SEPARATE_GRID_ABOVE + 300
+    if not grid:  # every pair as a candidate instead of the grid's
+        monkeypatch.setattr(behaviours, "SEPARATE_GRID_ABOVE", 10 ** 9)
+    pos = rng.uniform(0, 0.3, (n, 3))
+    pos[1] = pos[0]  # coincident fish are pushed apart along a fixed axis
+    md = rng.uniform(0.01, 0.02, n)
+    moved, pushed = behaviours.separate(pos, md)
+    ref, ref_pushed = _dense_separate(pos, md)
+    assert ref_pushed.sum() > 10 and pushed[0] and pushed[1]
+    np.testing.assert_array_equal(pushed, ref_pushed)
+    np.testing.assert_allclose(moved, ref, atol=1e-12)

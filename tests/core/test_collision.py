@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from lifefish_addon.core import collision as C
+from tests.simulation import tetra_school
 
 
 def unit_rows(v):
@@ -235,3 +236,16 @@ def test_resolve_inside_a_box_keeps_fish_in_and_apart():
     assert brute_gaps(moved, fwd, length, th).min() >= 0.0
     free, _ = C.resolve(pos, fwd, length, th, iterations=40)
     assert np.abs(free[:, 2]).max() > 0.02  # without the box some are pushed out of it
+
+
+def test_avoidance_over_all_pairs_given_is_the_grid_search():
+    pos, fwd, _ = tetra_school(n=40, seed=2)
+    n = len(pos)
+    L, th = np.full(n, 0.03), np.full(n, 0.2)
+    args = (pos, fwd, np.full(n, 0.1), L, th, np.full(n, 0.06), np.ones(n), np.zeros(n))
+    i, j = np.nonzero(~np.eye(n, dtype=bool))
+    d0, w0 = C.avoidance(*args)
+    d1, w1 = C.avoidance(*args, pairs=(i, j))
+    assert (w0 > 0).sum() >= 5
+    np.testing.assert_allclose(w1, w0, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(d1, d0, rtol=1e-9, atol=1e-12)

@@ -149,3 +149,13 @@ def test_fuzz_mutated_presets_never_crash(group, key, value):
     except ParamError:
         return
     assert isinstance(fp, FishParams)
+
+
+def test_paper_presets_have_new_behaviours_off():
+    for name in ("p1", "p2", "p3", "p4"):
+        fp = load_preset(name)
+        assert fp.schooling.separation == fp.schooling.alignment == 0
+        assert fp.schooling.attraction == 0
+        assert fp.startle.distance == 0 and fp.goal.weight == 0
+        assert fp.body.spine_amplitude == 0 and fp.body.pectoral_amplitude == 0
+        assert fp.body.turn_bend == 0 and fp.body.bank == 0
