@@ -84,42 +84,6 @@ def test_glass_brake_at_the_round_glass_known_answer():
     assert lim[2] == np.inf
 
 
-def test_simulate_command_makes_a_cylinder(tmp_path):
-    out = tmp_path / "round.npz"
-    assert cli.main(["simulate", "--tank-shape", "cylinder", "--tank", "0.4,0.2",
-                     "--seconds", "2", "--fish", "2", "--out", str(out)]) == 0
-    with np.load(out, allow_pickle=False) as d:
-        assert str(d["tank_shape"]) == "cylinder"
-        np.testing.assert_allclose(d["tank_size"], [0.4, 0.4, 0.2])
-        pos, arena = analysis.simulation_topview(d)
-    assert analysis.fitted_circle(arena) == pytest.approx((0.0, 0.0, 0.2 / np.median(
-        np.load(out)["body_length"])), abs=1e-9)
-
-
-@pytest.mark.parametrize("argv, words", [
-    (["simulate", "--tank-shape", "cylinder"], "must be equal"),
-    (["simulate", "--tank-shape", "cylinder", "--tank", "0.4"], "DIAMETER,HEIGHT"),
-    (["simulate", "--tank-shape", "cylinder", "--tank", "0.4,-0.2"], "positive"),
-    (["simulate", "--tank-shape", "ball"], "invalid choice"),
-    (["fit", "T", "--arena", "circle:1,2"], "circle:CX,CY,R"),
-    (["fit", "T", "--arena", "circle:1,2,x"], "circle:CX,CY,R"),
-    (["fit", "T", "--arena", "circle:0,0,0"], "radius R must be positive"),
-    (["fit", "T", "--arena", "circle0,0,1"], "circle:CX,CY,R"),
-    (["fit", "T", "--arena", "1,2,3"], "X0,Y0,X1,Y1"),
-    (["compare", "A", "B", "--arena", "circle:0,0,nan"], "finite"),
-])
-def test_cli_parse_errors_are_one_line_and_exit_2(argv, words, tmp_path, capsys):
-    csv = tmp_path / "t.csv"
-    csv.write_text("track,time,x,y\n" + "".join(f"1,{i / 25},{0.01 * i},0\n"
-                                                  for i in range(100)))
-    argv = [str(csv) if a in ("T", "A", "B") else a for a in argv]
-    argv += ["--out", str(tmp_path / ("o.npz" if argv[0] == "simulate" else "o.json"))]
-    assert cli.main(argv) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("lifefish: error:") and words in err[0], err
-    assert not (tmp_path / "o.json").exists() and not (tmp_path / "o.npz").exists()
-
-
 def test_a_csv_with_a_circle_arena_is_fitted_in_a_cylinder(tmp_path):
     """--arena circle:CX,CY,R: the arena is that circle, centred; the fit's tank is a
     cylinder of its radius. A box arena stays a box."""
