@@ -7,6 +7,7 @@ The fits of whole recordings are validations, marked slow (the full tier runs th
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from lifefish_addon.core.params import load_preset
 from lifefish_addon.core.simulate import SimConfig, Tank, simulate
 from tests.judge import SEEDS, missed, reached_by_most
 from tests.recordings import LARGE, SMALL, recording
+from tests.simulation import L
 
 BLM = 0.035
 # Within tolerance now (fit on the first half, simulated against the second half) with
@@ -234,3 +236,48 @@ def test_the_shipped_zebrafish_preset_moves_like_the_recording(large):
     the simulation's last bits vary from CPU to CPU)."""
     _, rec = large
     assert missed(load_preset("zebrafish"), rec, fit.STATS) == {}
+
+
+def test_a_csv_with_a_circle_arena_is_fitted_in_a_cylinder(tmp_path):
+    """--arena circle:CX,CY,R: the arena is that circle, centred; the fit's tank is a
+    cylinder of its radius. A box arena stays a box."""
+    rng = np.random.default_rng(0)
+    a = np.cumsum(rng.normal(0, 0.1, 400))
+    x, y = 0.5 + 0.2 * np.cos(a), -0.1 + 0.2 * np.sin(a)
+    csv = tmp_path / "round.csv"
+    csv.write_text("track,time,x,y\n" + "".join(f"1,{i / 25},{x[i]},{y[i]}\n"
+                                                  for i in range(400)))
+    kw = cli._track_kwargs(cli._parser().parse_args(
+        ["fit", str(csv), "--out", "o.json", "--arena", "circle:0.5,-0.1,0.25",
+         "--body-length-m", "0.035", "--body-length", "0.035"]))
+    rec = tracks.load_tracks(csv, **kw)
+    cx, cy, r = rec.round_arena()
+    assert (cx, cy) == pytest.approx((0.0, 0.0), abs=1e-9) and r == pytest.approx(0.25 / 0.035)
+    tank = fit.tank_for(rec, 0.07)
+    assert tank.round and tank.radius == pytest.approx(0.25)
+    box = tracks.load_tracks(csv, body_length_m=0.035, arena=(0.2, -0.4, 0.8, 0.2))
+    assert box.round_arena() is None and fit.tank_for(box).shape == "box"
+    assert not fit.tank_for(tracks.load_tracks(csv, body_length_m=0.035)).round  # bbox
+
+
+@pytest.mark.parametrize("name, radius_bl, holds", [
+    ("test_trajectories_idtrackerai_with_border.npy", 6.9, False),
+    ("trajectories_with_points.npy", 28.4, True)])
+def test_the_trajectorytools_arenas_are_round_and_fitted_in_a_cylinder_if_they_hold_the_fish(
+        name, radius_bl, holds, tmp_path):
+    """Both recordings' border polygons (11 and 16 points) are circles to 1%. The 15-fish
+    recording's tracks lie inside theirs: the fit simulates it in a cylinder of that
+    radius. The 8-fish recording's do not (a third of its samples lie over 0.5 BL
+    outside, up to 2.7 BL): that border is not the water's edge, and the fit keeps the
+    box around it."""
+    from tests.recordings import recording
+
+    rec = tracks.load_tracks(recording(name, tmp_path), body_length_m=L)
+    cx, cy, r = rec.round_arena()
+    assert r == pytest.approx(radius_bl, rel=0.01) and math.hypot(cx, cy) < 0.02 * r
+    tank = fit.tank_for(rec, 2 * L)
+    assert tank.round == holds and (fit.round_arena(rec) is not None) == holds
+    if holds:
+        assert tank.radius == pytest.approx(r * L)
+    else:
+        np.testing.assert_allclose(tank.size[:2], rec.arena_size_m())

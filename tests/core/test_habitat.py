@@ -1,12 +1,17 @@
-"""Habitat biases: wall-following, the depth band, bottom and cover affinity."""
+"""Habitat biases (core/habitat.py): wall-following (H1) at a box's glass and a
+cylinder's, the depth band, bottom and cover affinity, and the glass brake (H4)."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from lifefish_addon.core import habitat
-from lifefish_addon.core.simulate import SdfGrid, Tank
+from lifefish_addon.core.params import load_preset
+from lifefish_addon.core.simulate import SdfGrid, SimConfig, Tank, simulate
+from tests.simulation import L as ROUND_L
+from tests.simulation import R, cylinder
 
 L = 0.065
 TANK = Tank(np.eye(4), np.array([0.9, 0.45, 0.45]))
@@ -163,3 +168,61 @@ def test_glass_brake_limits_the_speed_toward_the_glass(rot):
         q = q + u / 60.0 * f[:1]
     local = (q - tank.matrix[:3, 3]) @ tank.matrix[:3, :3]
     assert 0 < 0.225 - L / 2 - local[0, 1] < 0.01 * gap
+
+
+def test_wall_following_holds_the_preferred_distance_to_the_round_glass():
+    """H1 in a cylinder: the bias points at the glass when far, away when close, along it
+    at the preferred distance; and a toy fish turning toward it settles along the glass."""
+    L = ROUND_L  # a zebrafish in the round tank
+    tank = cylinder()
+    pref = 1.0
+    lp = np.array([[0.0, R - 1.9 * L, 0.0], [0.0, R - 0.3 * L, 0.0], [0.0, R - L, 0.0]])
+    lf = np.array([[1.0, 0.0, 0.0]] * 3)
+    d, w = habitat.wall_following(tank, lp, lf, ones(3, L), ones(3, pref), ones(3), ones(3, 0.1))
+    assert np.all(w == 1.0)
+    assert d[0, 1] > 0.5 and d[1, 1] < -0.5 and abs(d[2, 1]) < 1e-9 and d[2, 0] > 0.99
+    far = habitat.wall_following(tank, np.zeros((1, 3)), lf[:1], ones(1, L), ones(1, pref),
+                                 ones(1), ones(1, 0.05))[1]
+    assert far[0] == 0.0  # out of range
+    p, f = lp[:1].copy(), habitat._unit(np.array([[1.0, 0.3, 0.0]]))
+    for _ in range(1200):
+        d, w = habitat.wall_following(tank, p, f, ones(1, L), ones(1, pref), ones(1),
+                                      ones(1, 0.1))
+        f = habitat._unit(f + np.minimum(w, 1)[:, None] * (d - f) * 4.0 / 60)
+        p = p + 0.05 / 60 * f
+    r = math.hypot(p[0, 0], p[0, 1])
+    assert R - r == pytest.approx(pref * L, abs=0.15 * L)
+    assert abs(float(p[0, :2] @ f[0, :2])) / r < 0.1  # along the glass, not into it
+
+
+def test_wall_following_keeps_simulated_fish_near_the_round_wall():
+    """Eight zebrafish for 60 s in a cylinder 14 BL across: wall-following at 2 BL keeps
+    them near that distance from the round glass (median within 1 BL of it, and over a
+    BL nearer than with it off), most of the time within 3 BL (far more than off)."""
+    tank = cylinder(radius=0.25, height=0.15)
+    # a fixed zebrafish preset (the shipped one as fitted before round arenas), so that
+    # the check does not move with the shipped fit
+    p = load_preset(Path(__file__).parents[1] / "data" / "zebrafish_before_round_arenas.json"
+                    ).replace("habitat", wall_weight=2.0, wall_brake=0.8)
+    cfg = SimConfig(tank=tank, fps=10, n_frames=601, seed=3)
+    out = {}
+    for wd in (0.0, 2.0):
+        res = simulate([p.replace("habitat", wall_distance=wd)] * 8, cfg)
+        gap = (0.25 - np.hypot(res.position[..., 0], res.position[..., 1])) / res.body_length
+        out[wd] = gap[100:]  # after the first 10 s
+    assert abs(np.median(out[2.0]) - 2.0) < 1.0
+    assert np.median(out[2.0]) < np.median(out[0.0]) - 1.0
+    near = {k: float((v < 3.0).mean()) for k, v in out.items()}
+    assert near[2.0] > 0.7 and near[2.0] > near[0.0] + 0.2
+
+
+def test_glass_brake_at_the_round_glass_known_answer():
+    L = ROUND_L  # a zebrafish in the round tank
+    tank = cylinder()
+    gap = 0.03
+    lp = np.array([[R - L / 2 - gap, 0.0, 0.0], [R - L / 2 - gap, 0.0, 0.0],
+                   [R - L / 2 - gap, 0.0, 0.0]])
+    lf = habitat._unit(np.array([[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]]))
+    lim = habitat.glass_speed_limit(tank, lp, lf, ones(3, L), ones(3, 0.25))
+    np.testing.assert_allclose(lim[:2], [gap / 0.25, gap / 0.25 / math.sqrt(0.5)])
+    assert lim[2] == np.inf
