@@ -11,6 +11,7 @@ from __future__ import annotations
 from lifefish_addon.core import analysis, fit
 from lifefish_addon.core.params import FishParams
 from lifefish_addon.core.tracks import Recording
+from tests.recordings import LARGE, SMALL
 
 SEEDS = (0, 1, 2)
 # What a fit of the whole 15-fish recording reaches on any machine (test_fit.py holds the
@@ -32,3 +33,13 @@ def missed(params: FishParams, rec: Recording, stats, seeds=SEEDS) -> dict[str, 
     target = analysis.topview_metrics(rec.position, rec.fps, rec.arena)
     return {k: [round(s[k], 4) for s in sims] + [round(target[k], 4)]
             for k in stats if not reached_by_most(sims, target, k)}
+
+
+# Within tolerance now (fit on the first half, simulated against the second half) with
+# the fish kept off the walls (tests/validation/test_half_split.py). (The small
+# recording's bursts are left out: its halves differ by 1.3 tolerances, 0.98 against
+# 0.67 per second, so the half-split check would skip them anyway.)
+REACHABLE = {
+    LARGE: ("speed_median", "speed_cv", "burst_rate", "spectrum_slope", "wall_share"),
+    SMALL: ("speed_median", "speed_cv", "turn_rate_median", "spectrum_slope"),
+}

@@ -1,13 +1,21 @@
-"""Fitting presets to recordings (core/fit.py): stage-1 recovery, determinism, tolerances.
+"""Fitting presets to recordings (core/fit.py): the speed labels, bouts and chain of
+stage 1, the start rules and corrections, round arenas, and a cost that does not grow
+with the recording (a window sample, a fixed simulation per round, Ctrl-C).
 
 Fits are judged by what they reach (tests/judge.py), never by their parameters' values.
-The fits of whole recordings are validations, marked slow (the full tier runs them).
+The fits of whole recordings are validations: tests/validation/test_fit_recordings.py
+and test_half_split.py.
 """
 
 from __future__ import annotations
 
-import json
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,20 +23,13 @@ import pytest
 from lifefish_addon import cli
 from lifefish_addon.core import analysis, fit, tracks
 from lifefish_addon.core.params import load_preset
-from lifefish_addon.core.simulate import SimConfig, Tank, simulate
-from tests.judge import SEEDS, missed, reached_by_most
 from tests.recordings import LARGE, SMALL, recording
 from tests.simulation import L
 
 BLM = 0.035
-# Within tolerance now (fit on the first half, simulated against the second half) with
-# the fish kept off the walls; the tests marked xfail below record what is not. (The
-# small recording's bursts are left out: its halves differ by 1.3 tolerances, 0.98
-# against 0.67 per second, so the check below would skip them anyway.)
-REACHABLE = {
-    LARGE: ("speed_median", "speed_cv", "burst_rate", "spectrum_slope", "wall_share"),
-    SMALL: ("speed_median", "speed_cv", "turn_rate_median", "spectrum_slope"),
-}
+ROOT = Path(__file__).resolve().parents[2]
+FPS = 25.0
+BL = 0.035
 
 
 def test_labels_of_a_known_speed_trace():
@@ -60,136 +61,10 @@ def test_bouts_interval_and_counts_known_answer():
     assert m[0, 0] == pytest.approx(3.5 / 6.0, abs=1e-4)
 
 
-@pytest.mark.slow
-def test_recovers_the_p4_transition_matrix():
-    """P4 run in a tank too big for its walls to be seen; the modules it sampled at the
-    output rate go through the fit's bout / interval / counting path. (The speed-trace
-    labels alone agree with P4's modules on about half the samples: at max speed the
-    accelerate module holds speed like cruise, and glide drag vanishes at low speed.)"""
-    p4 = load_preset("p4")
-    fps = 32
-    cfg = SimConfig(tank=Tank(np.eye(4), np.full(3, 20.0)), fps=fps, n_frames=fps * 120 + 1,
-                    seed=3)
-    res = simulate([p4] * 20, cfg)
-    assert res.transition_counts[1].sum() == 0  # free swimming only
-    interval, counts = fit.estimate_chain(res.module.astype(np.int8), fps)
-    assert interval == pytest.approx(p4.selection.decision_interval)
-    got = np.array(fit.matrix_from_counts(counts, prior=0.0))
-    assert np.abs(got - np.array(p4.selection.free_matrix)).max() <= 0.05
-
-
 @pytest.fixture(scope="module")
 def large(tmp_path_factory):
     path = recording(LARGE, tmp_path_factory.mktemp("rec"))
     return path, tracks.load_tracks(path, body_length_m=BLM)
-
-
-@pytest.mark.slow
-def test_fit_command_is_deterministic_and_its_preset_loads(large, tmp_path, capsys):
-    path, _ = large
-    outs = []
-    for k in range(2):
-        out = tmp_path / f"zf{k}.json"
-        code = cli.main(["fit", str(path), "--out", str(out), "--seed", "4", "--rounds", "3",
-                         "--name", "Zebrafish fit"])
-        assert code == 0
-        outs.append(out.read_bytes())
-    captured = capsys.readouterr()
-    assert "statistic" in captured.out and "before" in captured.out
-    assert "fit [" in captured.err and "100%" in captured.err
-    assert outs[0] == outs[1]
-    fitted = load_preset(tmp_path / "zf0.json")
-    assert fitted.name == "Zebrafish fit" and fitted.fin.body_length == BLM
-    assert json.loads(outs[0])["selection"]["decision_interval"] > 0
-    npz = tmp_path / "zf.npz"
-    assert cli.main(["simulate", "--preset", str(tmp_path / "zf0.json"), "--seconds", "3",
-                     "--out", str(npz)]) == 0
-    other = tmp_path / "seed5.json"
-    assert cli.main(["fit", str(path), "--out", str(other), "--seed", "5", "--rounds", "3",
-                     "--name", "Zebrafish fit"]) == 0
-    assert other.read_bytes() != outs[0]
-
-
-@pytest.mark.slow
-def test_fit_improves_on_the_direct_estimate(large):
-    _, rec = large
-    result = fit.fit(rec, load_preset("sapphire_devil"))
-    assert fit.score(result.after, result.target) < fit.score(result.before, result.target)
-    within = [k for k in fit.STATS
-              if fit.mismatch(k, result.after[k], result.target[k]) <= 1.0]
-    assert set(REACHABLE[LARGE]) <= set(within)
-    assert result.after["contained_share"] <= fit.CONTAINED_LIMIT
-    # burst and coast: with the thrust pulse the skewness of the recording the preset
-    # is fitted to is reached (before it the fit stayed at -1.1 to -1.5), and the turn rate
-    assert {"accel_skewness", "turn_rate_median"} <= set(within)
-    assert result.params.accelerate.pulse_time > 0
-
-
-def _halves(rec: tracks.Recording) -> dict:
-    """Fit the first half with each of SEEDS, simulate each fitted preset (seed + 1)
-    against the second half: the simulated statistics per seed, the second half's and
-    the first half's own."""
-    half = rec.duration_s / 2
-    first, second = rec.window(0, half), rec.window(half, rec.duration_s)
-    sims = [fit.simulated_stats(fit.fit(first, load_preset("sapphire_devil"), seed=s).params,
-                                second, seed=s + 1) for s in SEEDS]
-    return {"sims": sims,
-            "ref": analysis.topview_metrics(second.position, second.fps, second.arena),
-            "own": analysis.topview_metrics(first.position, first.fps, first.arena)}
-
-
-def _within_mostly(h: dict, stat: str) -> bool:
-    """Within tolerance of the second half for most of the seeds (two of three)."""
-    return reached_by_most(h["sims"], h["ref"], stat)
-
-
-# The half-split checks follow the fits' paths, whose statistics sit near their
-# tolerances: numpy 1.26 and 2.4 differ in the last bits of sin/cos and take different
-# paths. They are checked in the numpy-only run, whose numpy tools/run_tests.sh pins.
-FIT_NUMPY = "2.4.6"
-
-
-@pytest.fixture(scope="module")
-def halves(tmp_path_factory):
-    if np.__version__ != FIT_NUMPY:
-        pytest.skip(f"the half-split fit is checked with numpy {FIT_NUMPY} (the numpy-only "
-                    f"run), this is {np.__version__}")
-    folder = tmp_path_factory.mktemp("halves")
-    return {name: _halves(tracks.load_tracks(recording(name, folder), body_length_m=BLM))
-            for name in (SMALL, LARGE)}
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("name", [SMALL, LARGE])
-def test_fit_first_half_matches_second_half(halves, name):
-    """Every reachable statistic within tolerance for two of the three seeds, wherever
-    the recording's own two halves agree within it (the small recording's halves
-    disagree on speed CV; at 9 s they are too short for a 256-sample Welch segment at
-    28 fps). Nor are the fish held at the walls (most seeds under the limit)."""
-    h = halves[name]
-    checked = [k for k in REACHABLE[name] if fit.mismatch(k, h["own"][k], h["ref"][k]) <= 1.0]
-    assert len(checked) >= 2
-    assert not [k for k in checked if not _within_mostly(h, k)]
-    held = [sim["contained_share"] <= fit.CONTAINED_LIMIT for sim in h["sims"]]
-    assert sum(held) > len(held) / 2
-
-
-@pytest.mark.slow
-def test_fit_reaches_burst_and_coast_on_the_held_out_half(halves):
-    """The fit turns the thrust pulse on (the first half's acceleration is positively
-    skewed) and every seed's preset bursts and coasts on the second half (skewness > 0).
-    Its value within tolerance of the second half's +1.96 is not held: it passes or fails
-    by the CPU's SIMD path (AVX-512: two seeds of three within; AVX2: at most one), as the small
-    arena's held-out wall time does; docs/REAL_FISH.md has the figures."""
-    h = halves[LARGE]
-    assert all(sim["accel_skewness"] > 0 for sim in h["sims"])
-
-
-# Avoidance and the glass brake keep the fish off the walls, so the rotational drag is
-# free to set the open-water turn rate.
-@pytest.mark.slow
-def test_fit_reaches_the_zebrafish_turn_rate_off_the_walls(halves):
-    assert _within_mostly(halves[LARGE], "turn_rate_median")
 
 
 def test_start_rules_turn_the_pulse_and_wall_following_on_where_the_recording_shows_them(
@@ -227,15 +102,6 @@ def test_pulse_correction_keeps_the_impulse_and_off_parameters_stay_off():
     w = fit.correct(p, [(p, walls)], target)
     assert w.habitat.wall_distance == 0.0 and w.habitat.wall_weight == p.habitat.wall_weight
     assert w.senses.view_range != p.senses.view_range
-
-
-@pytest.mark.slow
-def test_the_shipped_zebrafish_preset_moves_like_the_recording(large):
-    """presets/zebrafish.json, simulated in the recording's arena, reaches all eight
-    statistics of the recording, on most of three seeds (its parameters are data, so only
-    the simulation's last bits vary from CPU to CPU)."""
-    _, rec = large
-    assert missed(load_preset("zebrafish"), rec, fit.STATS) == {}
 
 
 def test_a_csv_with_a_circle_arena_is_fitted_in_a_cylinder(tmp_path):
@@ -281,3 +147,108 @@ def test_the_trajectorytools_arenas_are_round_and_fitted_in_a_cylinder_if_they_h
         assert tank.radius == pytest.approx(r * L)
     else:
         np.testing.assert_allclose(tank.size[:2], rec.arena_size_m())
+
+
+def walk(seconds: float, n_fish: int = 1, seed: int = 0) -> np.ndarray:
+    """A smooth random walk (T, N, 2) in metres inside a 0.6 m box, at FPS."""
+    rng = np.random.default_rng(seed)
+    n_t = int(seconds * FPS) + 1
+    heading = np.cumsum(rng.normal(0, 0.15, (n_t, n_fish)), axis=0)
+    speed = 0.05 + 0.04 * np.abs(np.sin(np.arange(n_t) / 7.0))[:, None]
+    step = np.stack([np.cos(heading), np.sin(heading)], -1) * (speed / FPS)[..., None]
+    pos = np.cumsum(step, axis=0)
+    return 0.3 - np.abs((pos % 1.2) - 0.6)  # folded back into [-0.3, 0.3]
+
+
+def walk_recording(seconds: float, n_fish: int = 1) -> tracks.Recording:
+    """A recording of ``walk``, in body lengths, in its 0.6 m box."""
+    pos = walk(seconds, n_fish) / BL
+    arena = np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]) / BL
+    return tracks.Recording(pos, FPS, arena, BL, BL, "walk")
+
+
+def test_a_long_recording_is_read_from_evenly_spread_windows():
+    rec = walk_recording(20 * 60)
+    sample = fit.sample_windows(rec)
+    width = max(int(fit.WINDOW_S * FPS), fit.WINDOW_SEGMENTS * analysis.WELCH_SEGMENT)
+    count = int(fit.SAMPLE_S * FPS) // width
+    assert sample.position.shape == (count * width + 2 * (count - 1), 1, 2)
+    gaps = np.flatnonzero(np.isnan(sample.position[:, 0, 0]))
+    ends = np.arange(1, count) * (width + 2) - 2  # two NaN frames after each window
+    np.testing.assert_array_equal(gaps, np.sort(np.concatenate([ends, ends + 1])))
+    # the first window is the recording's start, the last its end
+    np.testing.assert_array_equal(sample.position[:width], rec.position[:width])
+    np.testing.assert_array_equal(sample.position[-width:], rec.position[-width:])
+    assert count * width / FPS <= fit.SAMPLE_S
+    short = walk_recording(60)
+    assert fit.sample_windows(short) is short
+    # the statistics of the sample are those of the whole, within their tolerances
+    whole = analysis.topview_metrics(rec.position, FPS, rec.arena)
+    part = analysis.topview_metrics(sample.position, FPS, sample.arena)
+    for k in ("speed_median", "speed_cv", "turn_rate_median", "spectrum_slope", "wall_share"):
+        assert fit.mismatch(k, part[k], whole[k]) < 0.5, k
+
+
+def test_each_round_simulates_the_same_however_long_the_recording(monkeypatch):
+    """The simulation a round runs (fish, frames) is fixed: SIM_S seconds of the
+    recording's fish count held within MIN_SIM_FISH..MAX_SIM_FISH."""
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def spy(fish, config, **kw):
+        seen.append((len(fish), config.n_frames))
+        raise Stop
+
+    monkeypatch.setattr(fit, "simulate", spy)
+    p = load_preset("zebrafish")
+    for seconds, n in ((20, 1), (20 * 60, 1), (30, 12), (5 * 60, 40)):
+        with pytest.raises(Stop):
+            fit.simulated_stats(p, walk_recording(seconds, n), seed=0)
+    frames = int(fit.SIM_S * FPS) + 1
+    assert seen == [(fit.MIN_SIM_FISH, frames), (fit.MIN_SIM_FISH, frames), (12, frames),
+                    (fit.MAX_SIM_FISH, frames)]
+
+
+def _read_until(proc, stream, marker: bytes, timeout: float) -> bytes:
+    """What the process wrote on ``stream`` until ``marker`` (or the timeout)."""
+    os.set_blocking(stream.fileno(), False)
+    got, end = b"", time.monotonic() + timeout
+    while marker not in got and time.monotonic() < end and proc.poll() is None:
+        chunk = stream.read()
+        if chunk:
+            got += chunk
+        else:
+            time.sleep(0.05)
+    return got
+
+
+def test_ctrl_c_ends_the_fit_with_one_line_and_no_preset(tmp_path):
+    """A fit of a 20-minute recording shows its progress bar; SIGINT (Ctrl-C) then ends
+    it with one line, exit status 130 and no preset (nor a partial one)."""
+    npy, out = tmp_path / "long.npy", tmp_path / "fitted.json"
+    np.save(npy, walk(20 * 60))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lifefish_addon", "fit", str(npy), "--out", str(out),
+         "--fps", str(FPS), "--body-length", str(BL), "--body-length-m", str(BL)],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        # as from a terminal: a job started in the background inherits SIGINT ignored,
+        # and Python then leaves it ignored (no KeyboardInterrupt to test)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        err = _read_until(proc, proc.stderr, b"fit [", timeout=240)
+        assert b"fit [" in err, err
+        proc.send_signal(signal.SIGINT)
+        rest_out, rest_err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130
+    text = (err + rest_err).decode()
+    lines = [ln for ln in text.replace("\r", "\n").splitlines() if ln.strip()]
+    assert lines[-1] == f"lifefish: fit cancelled: {out} not written"
+    assert not [ln for ln in lines if not ln.startswith("fit [")][:-1], text
+    assert "Traceback" not in text and not rest_out.strip()
+    assert not out.exists() and not Path(f"{out}.part").exists()
