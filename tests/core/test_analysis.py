@@ -375,3 +375,53 @@ def test_analyze_npz_without_matplotlib(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="pip install matplotlib"):
         report.analyze_npz(str(path), str(tmp_path / "out"))
     assert (tmp_path / "out" / "metrics.json").exists()
+
+
+# ------------------------------------------------------------------ metric answers
+def test_kurtosis_and_central_difference():
+    rng = np.random.default_rng(1)
+    assert analysis.kurtosis(rng.standard_normal(200_000)) == pytest.approx(0.0, abs=0.05)
+    assert analysis.kurtosis(rng.uniform(size=200_000)) == pytest.approx(-1.2, abs=0.02)
+    d = analysis.central_difference(np.arange(10.0) ** 2, fs=2.0)
+    assert math.isnan(d[0]) and math.isnan(d[-1])
+    np.testing.assert_allclose(d[1:-1], 2.0 * 2 * np.arange(1, 9))
+
+
+def test_peak_prominences_known_answer():
+    x = np.array([0.0, 3.0, 1.0, 2.0, 0.0, 2.5, 0.5])
+    peaks = analysis.local_maxima(x)
+    np.testing.assert_array_equal(peaks, [1, 3, 5])
+    np.testing.assert_allclose(analysis.peak_prominences(x, peaks), [3.0, 1.0, 2.0])
+
+
+def test_burst_rate_of_a_periodic_speed():
+    fs = 30.0
+    t = np.arange(int(20 * fs)) / fs
+    speed = (2.0 + np.sin(2 * np.pi * 1.5 * t))[:, None]
+    assert analysis.burst_rate(speed, fs) == pytest.approx(1.5, rel=0.05)
+
+
+def test_welch_slope_of_a_random_walk():
+    rng = np.random.default_rng(3)
+    walk = np.cumsum(rng.standard_normal((20_000, 1, 2)), axis=0)
+    f, p = analysis.position_spectrum(walk, 30.0)
+    assert analysis.loglog_slope(f, p, analysis.spectrum_band(30.0)) == pytest.approx(
+        -2.0, abs=0.15)
+    assert analysis.spectrum_band(10.0) == (0.2, 4.0)
+
+
+def test_turn_rate_wall_share_and_group_metrics():
+    fs, omega, r = 20.0, 0.5, 4.0
+    t = np.arange(400) / fs
+    circle = np.stack([r * np.cos(omega * t), r * np.sin(omega * t)], axis=-1)
+    pos = np.stack([circle, circle * 1.25], axis=1)  # (T, 2, 2): concentric fish
+    kin = analysis.topview_kinematics(pos, fs)
+    np.testing.assert_allclose(np.nanmedian(kin["turn_rate"], axis=0), omega, rtol=1e-3)
+    arena = np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]])
+    d = analysis.border_distance(np.array([[0.0, 0.0], [4.5, 0.0], [4.5, 4.9]]), arena)
+    np.testing.assert_allclose(d, [5.0, 0.5, 0.1])
+    inner = analysis.wall_share(circle[:, None], arena)
+    assert inner == pytest.approx(np.mean(np.max(np.abs(circle), axis=1) >= 4.0), abs=1e-9)
+    g = analysis.group_metrics(pos, kin["velocity"])
+    assert g["nn_distance_median"] == pytest.approx(1.0)
+    assert g["polarisation_mean"] == pytest.approx(1.0)

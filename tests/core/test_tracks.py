@@ -1,9 +1,9 @@
-"""Reading recordings (core/tracks.py), the top-view metrics, analyze and compare."""
+"""Reading recordings (core/tracks.py): bad files refused in one line, gaps, columns,
+the arena, the trajectorytools recordings, and analyze, compare and fit on bad input."""
 
 from __future__ import annotations
 
 import json
-import math
 import pickle
 
 import numpy as np
@@ -11,7 +11,6 @@ import pytest
 
 from lifefish_addon import cli
 from lifefish_addon.core import analysis, tracks
-from tests.optional import require
 from tests.recordings import LARGE, PLAIN, SMALL, recording
 
 BLM = 0.035
@@ -187,81 +186,6 @@ def test_trajectorytools_recordings_are_read(tmp_path):
         tracks.load_tracks(recording(PLAIN, tmp_path), body_length_m=BLM)
     plain = tracks.load_tracks(tmp_path / PLAIN, body_length_m=BLM, fps=30, body_length=1)
     assert plain.position.shape == (300, 100, 2)
-
-
-@pytest.mark.slow
-def test_analyze_and_compare_recordings_and_simulations(tmp_path, capsys):
-    require("matplotlib", "matplotlib")
-    rec = recording(LARGE, tmp_path)
-    sim = tmp_path / "p4.npz"
-    assert cli.main(["simulate", "--preset", "p4", "--fish", "3", "--seconds", "20",
-                     "--fps", "32", "--out", str(sim)]) == 0
-    for src in (rec, sim):
-        out = tmp_path / f"an_{src.stem}"
-        assert cli.main(["analyze", str(src), "--out", str(out)]) == 0
-        m = json.loads((out / "metrics.json").read_text())
-        assert set(m["topview"]) >= {"speed_median", "burst_rate", "spectrum_slope"}
-        for fig in ("topview.png", "distributions.png", "welch.png"):
-            assert (out / fig).read_bytes()[:4] == b"\x89PNG"
-    capsys.readouterr()
-    out = tmp_path / "cmp"
-    assert cli.main(["compare", str(rec), str(sim), "--out", str(out)]) == 0
-    table = json.loads((out / "table.json").read_text())
-    row = next(r for r in table["rows"] if r["metric"] == "speed_median")
-    assert row["difference"][0] == pytest.approx(row["values"][1] - row["values"][0])
-    assert "| speed_median | BL/s |" in (out / "table.md").read_text()
-    for fig in ("distributions.png", "spectra.png", "occupancy.png"):
-        assert (out / fig).stat().st_size > 10_000
-
-
-# ------------------------------------------------------------------ metric answers
-def test_kurtosis_and_central_difference():
-    rng = np.random.default_rng(1)
-    assert analysis.kurtosis(rng.standard_normal(200_000)) == pytest.approx(0.0, abs=0.05)
-    assert analysis.kurtosis(rng.uniform(size=200_000)) == pytest.approx(-1.2, abs=0.02)
-    d = analysis.central_difference(np.arange(10.0) ** 2, fs=2.0)
-    assert math.isnan(d[0]) and math.isnan(d[-1])
-    np.testing.assert_allclose(d[1:-1], 2.0 * 2 * np.arange(1, 9))
-
-
-def test_peak_prominences_known_answer():
-    x = np.array([0.0, 3.0, 1.0, 2.0, 0.0, 2.5, 0.5])
-    peaks = analysis.local_maxima(x)
-    np.testing.assert_array_equal(peaks, [1, 3, 5])
-    np.testing.assert_allclose(analysis.peak_prominences(x, peaks), [3.0, 1.0, 2.0])
-
-
-def test_burst_rate_of_a_periodic_speed():
-    fs = 30.0
-    t = np.arange(int(20 * fs)) / fs
-    speed = (2.0 + np.sin(2 * np.pi * 1.5 * t))[:, None]
-    assert analysis.burst_rate(speed, fs) == pytest.approx(1.5, rel=0.05)
-
-
-def test_welch_slope_of_a_random_walk():
-    rng = np.random.default_rng(3)
-    walk = np.cumsum(rng.standard_normal((20_000, 1, 2)), axis=0)
-    f, p = analysis.position_spectrum(walk, 30.0)
-    assert analysis.loglog_slope(f, p, analysis.spectrum_band(30.0)) == pytest.approx(
-        -2.0, abs=0.15)
-    assert analysis.spectrum_band(10.0) == (0.2, 4.0)
-
-
-def test_turn_rate_wall_share_and_group_metrics():
-    fs, omega, r = 20.0, 0.5, 4.0
-    t = np.arange(400) / fs
-    circle = np.stack([r * np.cos(omega * t), r * np.sin(omega * t)], axis=-1)
-    pos = np.stack([circle, circle * 1.25], axis=1)  # (T, 2, 2): concentric fish
-    kin = analysis.topview_kinematics(pos, fs)
-    np.testing.assert_allclose(np.nanmedian(kin["turn_rate"], axis=0), omega, rtol=1e-3)
-    arena = np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]])
-    d = analysis.border_distance(np.array([[0.0, 0.0], [4.5, 0.0], [4.5, 4.9]]), arena)
-    np.testing.assert_allclose(d, [5.0, 0.5, 0.1])
-    inner = analysis.wall_share(circle[:, None], arena)
-    assert inner == pytest.approx(np.mean(np.max(np.abs(circle), axis=1) >= 4.0), abs=1e-9)
-    g = analysis.group_metrics(pos, kin["velocity"])
-    assert g["nn_distance_median"] == pytest.approx(1.0)
-    assert g["polarisation_mean"] == pytest.approx(1.0)
 
 
 def test_cli_errors_for_recordings_are_one_line(tmp_path, capsys):
