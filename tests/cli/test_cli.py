@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from tests.shell import ROOT, readme_examples, run_cli
 
 BLOCK_MATPLOTLIB = '''
 import sys
@@ -18,12 +18,6 @@ class _NoMatplotlib:
             raise ImportError("No module named 'matplotlib' (blocked by the test)")
 sys.meta_path.insert(0, _NoMatplotlib())
 '''
-
-
-def run_cli(*args, cwd=ROOT, pythonpath=()):
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([*map(str, pythonpath), str(ROOT)]))
-    return subprocess.run([sys.executable, "-m", "lifefish_addon", *map(str, args)],
-                          cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
 
 
 def one_error_line(run):
@@ -89,30 +83,6 @@ def test_bake_without_bpy_says_how_to_get_it(tmp_path):
     assert "pip install bpy" in line
 
 
-def readme_lines(section: str = "", page: str = "README.md") -> list[str]:
-    """The shell lines of a page of the docs (of its ``## section`` only, if given), with
-    backslash continuations joined and comments dropped."""
-    out, held = [], ""
-    text = (ROOT / page).read_text(encoding="utf-8")
-    if section:
-        text = text.split(f"\n## {section}", 1)[1].split("\n## ", 1)[0]
-    for line in text.splitlines():
-        line = held + line.split("  #")[0].strip()
-        held = line[:-1] + " " if line.endswith("\\") else ""
-        if not held:
-            out.append(line)
-    return out
-
-
-def readme_examples(command: str = "", section: str = "", page: str = "README.md"
-                    ) -> list[list[str]]:
-    """A page's ``tools/lifefish COMMAND ...`` lines, as argument lists, in order."""
-    import shlex
-
-    return [shlex.split(line)[1:] for line in readme_lines(section, page)
-            if line.startswith(f"tools/lifefish {command}")]
-
-
 def test_readme_simulate_and_analyze_examples_run_as_written(tmp_path):
     """From a fresh folder, the README's lines write under out/ (the launcher's venv
     stands in as this Python)."""
@@ -125,41 +95,6 @@ def test_readme_simulate_and_analyze_examples_run_as_written(tmp_path):
     assert (tmp_path / "out" / "p4.npz").is_file()
     assert (tmp_path / "out" / "p4_figures" / "metrics.json").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-
-
-@pytest.mark.slow
-def test_real_fish_examples_run_as_written(tmp_path):
-    """docs/REAL_FISH.md's examples (fetch, analyze, simulate, compare, fit) in a fresh
-    folder; run once, in the Python without bpy (the two fits take about a minute)."""
-    if "bpy" in sys.modules or __import__("importlib").util.find_spec("bpy"):
-        pytest.skip("run once, in the numpy-only Python")
-    from lifefish_addon.core import tracks
-    from lifefish_addon.core.params import load_preset
-    from tests import judge, recordings
-    from tests.judge import missed
-
-    recordings.wheel()  # skips without network and cache
-    page = "docs/REAL_FISH.md"
-    fetch = [line for line in readme_lines(page=page) if line.startswith("python3 tools/fetch_")]
-    assert fetch == ["python3 tools/fetch_recordings.py"] * 2
-    run = subprocess.run([sys.executable, str(ROOT / "tools" / "fetch_recordings.py")],
-                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0, run.stderr
-    lines = readme_examples(page=page)
-    assert len(lines) == 8
-    for args in lines:
-        run = run_cli(*args, cwd=tmp_path)
-        assert run.returncode == 0, (args, run.stderr)
-    assert (tmp_path / "out" / "zebrafish" / "metrics.json").is_file()
-    assert (tmp_path / "out" / "compare" / "table.md").is_file()
-    assert json.loads((tmp_path / "out" / "my_fish.json").read_text())["selection"]
-    # The fit's exact numbers follow the CPU (tests/judge.py): its preset is judged, as
-    # the shipped one is (test_fit.py), by the statistics it reaches on the recording.
-    rec = tracks.load_tracks(tmp_path / "out" / "recordings" / recordings.LARGE,
-                             body_length_m=0.035)
-    made = load_preset(tmp_path / "out" / "zebrafish.json")
-    assert made.name == "zebrafish"
-    assert missed(made, rec, judge.REACHED_BY_THE_FIT) == {}
 
 
 def test_launcher_bake_without_its_venv_says_how_to_make_it(tmp_path):
