@@ -14,8 +14,9 @@ from lifefish_addon.core.tracks import Recording
 from tests.recordings import LARGE, SMALL
 
 SEEDS = (0, 1, 2)
-# What a fit of the whole 15-fish recording reaches on any machine (test_fit.py holds the
-# same seven); the eighth, kurtosis, it reaches on some runs only.
+# What a fit of the whole 15-fish recording reaches on any machine
+# (tests/validation/test_fit_recordings.py holds the same seven); the eighth, kurtosis,
+# it reaches on some runs only.
 REACHED_BY_THE_FIT = ("speed_median", "speed_cv", "accel_skewness", "turn_rate_median",
                       "burst_rate", "spectrum_slope", "wall_share")
 

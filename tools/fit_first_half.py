@@ -1,5 +1,6 @@
-"""Fit a preset to the first half of a recording, as tests/test_fit.py does, so that the
-blind test can judge it against the second half (README, "Blind test")::
+"""Fit a preset to the first half of a recording, as tests/validation/test_half_split.py
+does, so that the blind test can judge it against the second half (README, "Blind
+test")::
 
     python tools/fit_first_half.py RECORDING.npy OUT.json [--seed 0] [--body-length-m 0.035]
 

@@ -42,7 +42,7 @@ VIDELER = "Speeds after Videler, Fish Swimming (1993)"
 # Bodies (issue 11): a capsule of the fish's length and this diameter in body lengths,
 # between the body's width and depth; avoided ahead out to 2 BL; thrust and drag ramp
 # over at least half a tail beat at top speed (k L / 2U) and so that a brake from full
-# speed takes 0.1 s or more to halve the speed (tests/test_ramps.py checks both).
+# speed takes 0.1 s or more to halve the speed (tests/core/test_ramps.py checks both).
 # A trial wiring gave P4's acceleration skewness -0.04 / -0.05 / -0.06 at 24 / 30 /
 # 60 fps with 0.1 s (paper: -0.055), +0.27 with 0.15 s and +0.43 with 0.2 s.
 RAMP = 0.1  # s: half a tail beat of a 6.5 cm fish at 0.2 m/s (0.6 x 0.065 / 0.4)

@@ -37,7 +37,7 @@ def test_real_fish_examples_run_as_written(tmp_path):
     assert (tmp_path / "out" / "compare" / "table.md").is_file()
     assert json.loads((tmp_path / "out" / "my_fish.json").read_text())["selection"]
     # The fit's exact numbers follow the CPU (tests/judge.py): its preset is judged, as
-    # the shipped one is (test_fit.py), by the statistics it reaches on the recording.
+    # the shipped one is (test_fit_recordings.py), by the statistics it reaches on the recording.
     rec = tracks.load_tracks(tmp_path / "out" / "recordings" / recordings.LARGE,
                              body_length_m=0.035)
     made = load_preset(tmp_path / "out" / "zebrafish.json")

@@ -1,7 +1,7 @@
 """Issue 11's viewer targets, measured on whole runs in the sample tank (90 x 45 x 45 cm):
 no body inside another, the tank used, few hard containments, the same acceleration
 statistics at any frame rate (tools/viewer_metrics.py measures them). The brake's
-half-time per preset is in tests/test_ramps.py."""
+half-time per preset is in tests/core/test_ramps.py."""
 
 from functools import cache
 
