@@ -1,6 +1,7 @@
-"""House rules that keep the code readable: short functions in the core, no import circle.
+"""House rules that keep the code readable: short functions in the core, no import circle,
+and a test suite laid out by subject.
 
-Both are read from the source with ast, so imports inside functions and under
+The code rules are read from the source with ast, so imports inside functions and under
 TYPE_CHECKING count like any other.
 """
 
@@ -114,3 +115,19 @@ def test_no_function_in_the_package_over_80_lines():
                 if lines > MAX_LINES:
                     long.append(f"{path.name}:{node.lineno} {node.name} ({lines} lines)")
     assert not long, f"functions over {MAX_LINES} lines: " + ", ".join(long)
+
+
+TESTS = Path(__file__).resolve().parent
+
+
+def test_one_test_file_per_core_module_and_no_two_test_files_share_a_name():
+    """tests/core/test_<module>.py for each module of core/ and for nothing else; no two
+    test files anywhere under tests/ share a basename (tests/blender's files are imported
+    by their basename, so one more of a name would break the bpy runs)."""
+    core = {p.stem for p in (PACKAGE / "core").glob("*.py") if p.stem != "__init__"}
+    tested = {p.stem.removeprefix("test_") for p in (TESTS / "core").glob("test_*.py")}
+    assert core - tested == set(), "core modules without tests/core/test_<module>.py"
+    assert tested - core == set(), "files in tests/core that name no core module"
+    names = [p.name for p in TESTS.rglob("test_*.py")]
+    assert len(names) > 40, "the test finder found too little"
+    assert sorted(n for n in set(names) if names.count(n) > 1) == []
