@@ -1,5 +1,6 @@
-"""The test suite, a package: its helpers (``tests.optional``, ``tests.recordings``,
-``tests.judge``, ``tests.reference_cases``, ``tests.simulation``) are imported by name.
+"""The test suite, a package: its helpers (``tests.simulation``, ``tests.shell``,
+``tests.judge``, ``tests.optional``, ``tests.recordings``, ``tests.reference_cases``)
+are imported by name, and the scripts as ``tools.NAME``.
 
 Layout: ``core/`` one file per module of ``lifefish_addon/core``; ``cli/`` the command
 line and the add-on's other numpy modules; ``tools/`` the scripts of ``tools/`` and
