@@ -53,6 +53,20 @@ class Traits:
     habitat: Group
     cum: np.ndarray
 
+    def field(self, name: str) -> np.ndarray:
+        """A field's per-fish array by its name (names are unique across the groups)."""
+        for gname in GROUPS:
+            group = getattr(self, gname)
+            if hasattr(group, name):
+                return getattr(group, name)
+        raise KeyError(f"no parameter field named {name!r}")
+
+    def subset(self, index) -> Traits:
+        """The same traits for the fish ``index`` picks (a slice or an index array)."""
+        groups = {g: Group(**{k: v[index] for k, v in vars(getattr(self, g)).items()})
+                  for g in GROUPS}
+        return Traits(**groups, cum=self.cum[index])
+
 
 ANGLE_UNITS = ("deg", "deg/(rad/s)")  # fields converted to radians by per_fish
 

@@ -1,0 +1,254 @@
+"""Fitting presets to recordings (core/fit.py): the speed labels, bouts and chain of
+stage 1, the start rules and corrections, round arenas, and a cost that does not grow
+with the recording (a window sample, a fixed simulation per round, Ctrl-C).
+
+Fits are judged by what they reach (tests/judge.py), never by their parameters' values.
+The fits of whole recordings are validations: tests/validation/test_fit_recordings.py
+and test_half_split.py.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lifefish_addon import cli
+from lifefish_addon.core import analysis, fit, tracks
+from lifefish_addon.core.params import load_preset
+from tests.recordings import LARGE, SMALL, recording
+from tests.simulation import L
+
+BLM = 0.035
+ROOT = Path(__file__).resolve().parents[2]
+FPS = 25.0
+BL = 0.035
+
+
+def test_labels_of_a_known_speed_trace():
+    fs = 50.0
+    up = np.linspace(1.0, 3.0, 50)  # +2 BL/s^2
+    flat = np.full(50, 3.0)
+    slow = np.linspace(3.0, 2.0, 50)  # -1 BL/s^2
+    fast = np.linspace(2.0, 0.0, 25)  # -4 BL/s^2
+    speed = np.concatenate([up, flat, slow, fast])[:, None]
+    labels = fit.label_speed(speed, fs)[:, 0]
+    for (a, b), module in zip(((10, 40), (60, 90), (110, 140), (160, 170)),
+                              (fit.ACCELERATE, fit.CRUISE, fit.GLIDE, fit.BRAKE)):
+        assert np.all(labels[a:b] == module), (module, labels[a:b])
+
+
+def test_bouts_interval_and_counts_known_answer():
+    # one fish: accelerate 2 intervals, glide 1, accelerate 3; a gap; cruise 1, brake 1
+    col = [0] * 8 + [1] * 4 + [0] * 12 + [-1] + [2] * 4 + [3] * 4
+    labels = np.array(col, dtype=np.int8)[:, None]
+    runs = fit.bouts(labels)
+    assert runs == [[(0, 8), (1, 4), (0, 12)], [(2, 4), (3, 4)]]
+    assert fit.decision_interval(runs, fs=16.0) == pytest.approx(0.25)
+    counts = fit.transition_counts(runs, 4)
+    expect = np.zeros((4, 4))
+    expect[0, 0], expect[0, 1], expect[1, 0], expect[2, 3] = 1 + 2, 1, 1, 1
+    np.testing.assert_array_equal(counts, expect)
+    m = np.array(fit.matrix_from_counts(counts))
+    np.testing.assert_allclose(m.sum(axis=1), 1.0)
+    assert m[0, 0] == pytest.approx(3.5 / 6.0, abs=1e-4)
+
+
+@pytest.fixture(scope="module")
+def large(tmp_path_factory):
+    path = recording(LARGE, tmp_path_factory.mktemp("rec"))
+    return path, tracks.load_tracks(path, body_length_m=BLM)
+
+
+def test_start_rules_turn_the_pulse_and_wall_following_on_where_the_recording_shows_them(
+        large, tmp_path):
+    """The 15-fish recording is positively skewed and keeps off the wall: pulse on,
+    wall-following off. The small round arena is hugged: wall-following on."""
+    _, rec = large
+    base = load_preset("sapphire_devil")
+    p = fit.direct_estimate(rec, base)
+    assert p.accelerate.pulse_time >= fit.MIN_PULSE_S
+    assert p.selection.decision_interval >= fit.pulse_span(p.accelerate.pulse_time,
+                                                           p.actuator.ramp_time) - 1e-12
+    assert p.habitat.wall_distance == 0.0
+    small = tracks.load_tracks(recording(SMALL, tmp_path), body_length_m=BLM)
+    q = fit.direct_estimate(small, base)
+    assert q.habitat.wall_distance >= fit.MIN_WALL_BL
+    assert q.habitat.wall_weight > 0 and q.habitat.wall_brake > 0
+    late = small.window(small.duration_s / 2, small.duration_s)  # negatively skewed? then off
+    r = fit.direct_estimate(late, base)
+    skew = analysis.topview_metrics(late.position, late.fps, late.arena)["accel_skewness"]
+    assert (r.accelerate.pulse_time > 0) == (skew > 0)
+
+
+def test_pulse_correction_keeps_the_impulse_and_off_parameters_stay_off():
+    """Only the skewness is out: the pulse moves and the force with it (F x P kept).
+    Only the wall time is out and wall-following is off: the view range moves."""
+    p = load_preset("p4").replace("accelerate", pulse_time=0.1, force=0.01).replace(
+        "selection", decision_interval=0.5)
+    target = {k: 1.0 for k in fit.STATS}
+    now = dict(target, accel_skewness=0.0, contained_share=0.0)
+    q = fit.correct(p, [(p, now)], target)
+    assert q.accelerate.pulse_time < p.accelerate.pulse_time
+    assert q.accelerate.force * q.accelerate.pulse_time == pytest.approx(0.01 * 0.1)
+    walls = dict(target, wall_share=0.5, contained_share=0.0)
+    w = fit.correct(p, [(p, walls)], target)
+    assert w.habitat.wall_distance == 0.0 and w.habitat.wall_weight == p.habitat.wall_weight
+    assert w.senses.view_range != p.senses.view_range
+
+
+def test_a_csv_with_a_circle_arena_is_fitted_in_a_cylinder(tmp_path):
+    """--arena circle:CX,CY,R: the arena is that circle, centred; the fit's tank is a
+    cylinder of its radius. A box arena stays a box."""
+    rng = np.random.default_rng(0)
+    a = np.cumsum(rng.normal(0, 0.1, 400))
+    x, y = 0.5 + 0.2 * np.cos(a), -0.1 + 0.2 * np.sin(a)
+    csv = tmp_path / "round.csv"
+    csv.write_text("track,time,x,y\n" + "".join(f"1,{i / 25},{x[i]},{y[i]}\n"
+                                                  for i in range(400)))
+    kw = cli._track_kwargs(cli._parser().parse_args(
+        ["fit", str(csv), "--out", "o.json", "--arena", "circle:0.5,-0.1,0.25",
+         "--body-length-m", "0.035", "--body-length", "0.035"]))
+    rec = tracks.load_tracks(csv, **kw)
+    cx, cy, r = rec.round_arena()
+    assert (cx, cy) == pytest.approx((0.0, 0.0), abs=1e-9) and r == pytest.approx(0.25 / 0.035)
+    tank = fit.tank_for(rec, 0.07)
+    assert tank.round and tank.radius == pytest.approx(0.25)
+    box = tracks.load_tracks(csv, body_length_m=0.035, arena=(0.2, -0.4, 0.8, 0.2))
+    assert box.round_arena() is None and fit.tank_for(box).shape == "box"
+    assert not fit.tank_for(tracks.load_tracks(csv, body_length_m=0.035)).round  # bbox
+
+
+@pytest.mark.parametrize("name, radius_bl, holds", [
+    ("test_trajectories_idtrackerai_with_border.npy", 6.9, False),
+    ("trajectories_with_points.npy", 28.4, True)])
+def test_the_trajectorytools_arenas_are_round_and_fitted_in_a_cylinder_if_they_hold_the_fish(
+        name, radius_bl, holds, tmp_path):
+    """Both recordings' border polygons (11 and 16 points) are circles to 1%. The 15-fish
+    recording's tracks lie inside theirs: the fit simulates it in a cylinder of that
+    radius. The 8-fish recording's do not (a third of its samples lie over 0.5 BL
+    outside, up to 2.7 BL): that border is not the water's edge, and the fit keeps the
+    box around it."""
+    from tests.recordings import recording
+
+    rec = tracks.load_tracks(recording(name, tmp_path), body_length_m=L)
+    cx, cy, r = rec.round_arena()
+    assert r == pytest.approx(radius_bl, rel=0.01) and math.hypot(cx, cy) < 0.02 * r
+    tank = fit.tank_for(rec, 2 * L)
+    assert tank.round == holds and (fit.round_arena(rec) is not None) == holds
+    if holds:
+        assert tank.radius == pytest.approx(r * L)
+    else:
+        np.testing.assert_allclose(tank.size[:2], rec.arena_size_m())
+
+
+def walk(seconds: float, n_fish: int = 1, seed: int = 0) -> np.ndarray:
+    """A smooth random walk (T, N, 2) in metres inside a 0.6 m box, at FPS."""
+    rng = np.random.default_rng(seed)
+    n_t = int(seconds * FPS) + 1
+    heading = np.cumsum(rng.normal(0, 0.15, (n_t, n_fish)), axis=0)
+    speed = 0.05 + 0.04 * np.abs(np.sin(np.arange(n_t) / 7.0))[:, None]
+    step = np.stack([np.cos(heading), np.sin(heading)], -1) * (speed / FPS)[..., None]
+    pos = np.cumsum(step, axis=0)
+    return 0.3 - np.abs((pos % 1.2) - 0.6)  # folded back into [-0.3, 0.3]
+
+
+def walk_recording(seconds: float, n_fish: int = 1) -> tracks.Recording:
+    """A recording of ``walk``, in body lengths, in its 0.6 m box."""
+    pos = walk(seconds, n_fish) / BL
+    arena = np.array([[-0.3, -0.3], [0.3, -0.3], [0.3, 0.3], [-0.3, 0.3]]) / BL
+    return tracks.Recording(pos, FPS, arena, BL, BL, "walk")
+
+
+def test_a_long_recording_is_read_from_evenly_spread_windows():
+    rec = walk_recording(20 * 60)
+    sample = fit.sample_windows(rec)
+    width = max(int(fit.WINDOW_S * FPS), fit.WINDOW_SEGMENTS * analysis.WELCH_SEGMENT)
+    count = int(fit.SAMPLE_S * FPS) // width
+    assert sample.position.shape == (count * width + 2 * (count - 1), 1, 2)
+    gaps = np.flatnonzero(np.isnan(sample.position[:, 0, 0]))
+    ends = np.arange(1, count) * (width + 2) - 2  # two NaN frames after each window
+    np.testing.assert_array_equal(gaps, np.sort(np.concatenate([ends, ends + 1])))
+    # the first window is the recording's start, the last its end
+    np.testing.assert_array_equal(sample.position[:width], rec.position[:width])
+    np.testing.assert_array_equal(sample.position[-width:], rec.position[-width:])
+    assert count * width / FPS <= fit.SAMPLE_S
+    short = walk_recording(60)
+    assert fit.sample_windows(short) is short
+    # the statistics of the sample are those of the whole, within their tolerances
+    whole = analysis.topview_metrics(rec.position, FPS, rec.arena)
+    part = analysis.topview_metrics(sample.position, FPS, sample.arena)
+    for k in ("speed_median", "speed_cv", "turn_rate_median", "spectrum_slope", "wall_share"):
+        assert fit.mismatch(k, part[k], whole[k]) < 0.5, k
+
+
+def test_each_round_simulates_the_same_however_long_the_recording(monkeypatch):
+    """The simulation a round runs (fish, frames) is fixed: SIM_S seconds of the
+    recording's fish count held within MIN_SIM_FISH..MAX_SIM_FISH."""
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def spy(fish, config, **kw):
+        seen.append((len(fish), config.n_frames))
+        raise Stop
+
+    monkeypatch.setattr(fit, "simulate", spy)
+    p = load_preset("zebrafish")
+    for seconds, n in ((20, 1), (20 * 60, 1), (30, 12), (5 * 60, 40)):
+        with pytest.raises(Stop):
+            fit.simulated_stats(p, walk_recording(seconds, n), seed=0)
+    frames = int(fit.SIM_S * FPS) + 1
+    assert seen == [(fit.MIN_SIM_FISH, frames), (fit.MIN_SIM_FISH, frames), (12, frames),
+                    (fit.MAX_SIM_FISH, frames)]
+
+
+def _read_until(proc, stream, marker: bytes, timeout: float) -> bytes:
+    """What the process wrote on ``stream`` until ``marker`` (or the timeout)."""
+    os.set_blocking(stream.fileno(), False)
+    got, end = b"", time.monotonic() + timeout
+    while marker not in got and time.monotonic() < end and proc.poll() is None:
+        chunk = stream.read()
+        if chunk:
+            got += chunk
+        else:
+            time.sleep(0.05)
+    return got
+
+
+def test_ctrl_c_ends_the_fit_with_one_line_and_no_preset(tmp_path):
+    """A fit of a 20-minute recording shows its progress bar; SIGINT (Ctrl-C) then ends
+    it with one line, exit status 130 and no preset (nor a partial one)."""
+    npy, out = tmp_path / "long.npy", tmp_path / "fitted.json"
+    np.save(npy, walk(20 * 60))
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lifefish_addon", "fit", str(npy), "--out", str(out),
+         "--fps", str(FPS), "--body-length", str(BL), "--body-length-m", str(BL)],
+        cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        # as from a terminal: a job started in the background inherits SIGINT ignored,
+        # and Python then leaves it ignored (no KeyboardInterrupt to test)
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    try:
+        err = _read_until(proc, proc.stderr, b"fit [", timeout=240)
+        assert b"fit [" in err, err
+        proc.send_signal(signal.SIGINT)
+        rest_out, rest_err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130
+    text = (err + rest_err).decode()
+    lines = [ln for ln in text.replace("\r", "\n").splitlines() if ln.strip()]
+    assert lines[-1] == f"lifefish: fit cancelled: {out} not written"
+    assert not [ln for ln in lines if not ln.startswith("fit [")][:-1], text
+    assert "Traceback" not in text and not rest_out.strip()
+    assert not out.exists() and not Path(f"{out}.part").exists()

@@ -1,0 +1,217 @@
+"""Reading recordings (core/tracks.py): bad files refused in one line, gaps, columns,
+the arena, the trajectorytools recordings, and analyze, compare and fit on bad input."""
+
+from __future__ import annotations
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from lifefish_addon import cli
+from lifefish_addon.core import analysis, tracks
+from tests.recordings import LARGE, PLAIN, SMALL, recording
+
+BLM = 0.035
+
+
+def write_csv(path, rows, header="track,frame,x,y"):
+    path.write_text(header + "\n" + "\n".join(",".join(map(str, r)) for r in rows) + "\n")
+    return path
+
+
+def line_rows(n=100, track="a", start=0, speed=1.0, fps=25.0, skip=()):
+    return [(track, start + i, speed * i / fps, 0.5) for i in range(n) if i not in skip]
+
+
+def save_object_npy(path, obj):
+    arr = np.empty((), dtype=object)
+    arr[()] = obj
+    np.save(path, arr, allow_pickle=True)
+    return path
+
+
+def run_cli(argv, capsys):
+    code = cli.main(argv)
+    err = capsys.readouterr().err.strip()
+    return code, err
+
+
+# ------------------------------------------------------------------------ bad files
+@pytest.mark.parametrize("rows,header,match", [
+    ([("a", 0, 1.0)], "track,frame,x", "missing column"),
+    ([("a", 0, "fast", 1.0)], "track,frame,x,y", "not a number"),
+    ([("a", 0, 1.0, 1.0), ("a", 0, 2.0, 1.0)], "track,frame,x,y", "duplicate rows"),
+    ([("a", i, 0.01 * i, 0) for i in range(40)], "track,frame,x,y", "at least 2 s"),
+    ([("a", 0.5, 1.0, 1.0)] * 1, "track,frame,x,y", "whole numbers"),
+])
+def test_bad_csv_is_one_line_and_exit_2(tmp_path, capsys, rows, header, match):
+    path = write_csv(tmp_path / "bad.csv", rows, header)
+    with pytest.raises(tracks.TrackError, match=match):
+        tracks.load_tracks(path, body_length_m=BLM, fps=25.0)
+    out = tmp_path / "out"
+    code, err = run_cli(["analyze", str(path), "--out", str(out), "--fps", "25"], capsys)
+    assert code == 2 and match in err and "\n" not in err
+    assert not out.exists()  # nothing changed
+
+
+def test_fps_must_be_positive(tmp_path, capsys):
+    path = write_csv(tmp_path / "ok.csv", line_rows())
+    for fps in (0.0, -5.0):
+        with pytest.raises(tracks.TrackError, match="positive"):
+            tracks.load_tracks(path, body_length_m=BLM, fps=fps)
+    with pytest.raises(tracks.TrackError, match="give --fps"):
+        tracks.load_tracks(path, body_length_m=BLM)
+    npy = save_object_npy(tmp_path / "zero.npy", {"trajectories": np.zeros((100, 1, 2)),
+                                                  "frames_per_second": 0,
+                                                  "body_length": 10.0})
+    code, err = run_cli(["fit", str(npy), "--out", str(tmp_path / "p.json")], capsys)
+    assert code == 2 and "must be a positive number" in err
+    assert not (tmp_path / "p.json").exists()
+
+
+class _Evil:
+    def __reduce__(self):
+        import os
+        return (os.system, ("touch PWNED",))
+
+
+@pytest.mark.parametrize("content,match", [
+    ([1, 2, 3], "not the dict"),
+    # a set: refused when rebuilt (numpy 2 pickles it without a global) or as the
+    # builtins.set global (numpy 1.x, protocol 3)
+    ({"trajectories": np.zeros((9, 1, 2)), "bad": {1, 2}}, "not plain data|not allowed"),
+    ({"trajectories": np.zeros((9, 1, 2)), "bad": np.array([None], dtype=object)},
+     "not plain data"),
+    ({"positions": np.zeros((9, 1, 2))}, "no 'trajectories'"),
+    ({"trajectories": np.zeros((9, 2))}, "shaped"),
+])
+def test_wrong_unpickled_content_is_refused(tmp_path, content, match):
+    path = save_object_npy(tmp_path / "x.npy", content)
+    with pytest.raises(tracks.TrackError, match=match):
+        tracks.load_tracks(path, body_length_m=BLM, fps=30.0)
+
+
+def test_a_pickle_that_would_run_code_is_refused_unexecuted(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path = save_object_npy(tmp_path / "evil.npy", {"trajectories": _Evil()})
+    with pytest.raises(tracks.TrackError, match="not allowed"):
+        tracks.read_npy(path)
+    assert not (tmp_path / "PWNED").exists()
+    raw = tmp_path / "raw.npy"
+    header = open(path, "rb").read(128)
+    raw.write_bytes(header[:128] + pickle.dumps(_Evil()))
+    with pytest.raises(tracks.TrackError):
+        tracks.read_npy(raw)
+    assert not (tmp_path / "PWNED").exists()
+
+
+def test_not_a_npy_and_unknown_suffix(tmp_path):
+    bad = tmp_path / "x.npy"
+    bad.write_bytes(b"hello world")
+    with pytest.raises(tracks.TrackError, match="not a .npy"):
+        tracks.load_tracks(bad, body_length_m=BLM)
+    other = tmp_path / "x.txt"
+    other.write_text("track,frame,x,y\n")
+    with pytest.raises(tracks.TrackError, match="unknown format"):
+        tracks.load_tracks(other, body_length_m=BLM)
+
+
+# ----------------------------------------------------------------------------- gaps
+def test_short_gaps_are_interpolated_long_ones_split(tmp_path):
+    fps = 25.0
+    short = set(range(20, 26))  # 6 frames = 0.24 s
+    long = set(range(60, 67))  # 7 frames = 0.28 s
+    rows = line_rows(120, skip=short | long, fps=fps)
+    rec = tracks.load_tracks(write_csv(tmp_path / "g.csv", rows), body_length_m=BLM,
+                             fps=fps, body_length=0.1)
+    x = rec.position[:, 0, 0] * 0.1  # metres, shifted by the arena's centre
+    np.testing.assert_allclose(x[19:27] - x[0], np.arange(19, 27) / fps, atol=1e-12)
+    assert np.all(np.isnan(rec.position[60:67, 0])) and np.isfinite(x[59]) and np.isfinite(x[67])
+    speed = analysis.topview_kinematics(rec.position, fps)["speed"][:, 0]
+    assert np.all(np.isnan(speed[59:68]))  # nothing bridges the long gap
+    np.testing.assert_allclose(speed[1:59], 10.0)  # 1 m/s at 0.1 m per BL
+
+
+def test_leading_and_trailing_gaps_stay_missing():
+    pos = np.arange(20.0)[:, None, None] * np.ones((1, 1, 2))
+    pos[:3] = np.nan
+    pos[-2:] = np.nan
+    pos[8:10, 0, 1] = np.nan  # one coordinate missing is a missing sample
+    out = tracks.fill_gaps(pos, fps=10.0)
+    assert np.isnan(out[:3]).all() and np.isnan(out[-2:]).all()
+    np.testing.assert_allclose(out[8:10, 0, 0], [8.0, 9.0])
+
+
+def test_time_column_several_tracks_and_3d(tmp_path):
+    rows = [(t, i / 10.0, 0.01 * i * (k + 1), 0.2, 0.05 * k) for k, t in enumerate("ab")
+            for i in range(40)]
+    path = write_csv(tmp_path / "t.csv", rows, "track,time,x,y,z")
+    rec = tracks.load_tracks(path, body_length_m=0.02)
+    assert rec.fps == pytest.approx(10.0) and rec.position.shape == (40, 2, 3)
+    assert rec.unit_per_bl == 0.02  # a CSV without a body length is in metres
+    speed = analysis.topview_kinematics(rec.position, rec.fps)["speed"]
+    np.testing.assert_allclose(np.nanmedian(speed, axis=0), [5.0, 10.0])
+
+
+def test_arena_flag_overrides_the_bounding_box(tmp_path):
+    path = write_csv(tmp_path / "a.csv", line_rows())
+    box = tracks.load_tracks(path, body_length_m=BLM, fps=25, body_length=0.5)
+    assert np.ptp(box.arena[:, 0]) == pytest.approx(99 / 25 / 0.5)
+    flag = tracks.load_tracks(path, body_length_m=BLM, fps=25, body_length=0.5,
+                              arena=(-1, -1, 9, 3))
+    np.testing.assert_allclose(np.ptp(flag.arena, axis=0), [20.0, 8.0])
+    np.testing.assert_allclose(flag.arena_size_m(), [20 * BLM, 8 * BLM])
+    with pytest.raises(tracks.TrackError, match="X0 < X1"):
+        tracks.load_tracks(path, body_length_m=BLM, fps=25, arena=(1, 0, 0, 1))
+
+
+# ------------------------------------------------------------------ real recordings
+def test_trajectorytools_recordings_are_read(tmp_path):
+    small = tracks.load_tracks(recording(SMALL, tmp_path), body_length_m=BLM)
+    assert small.position.shape == (508, 8, 2) and small.fps == 28.0
+    assert small.unit_per_bl == 58.0 and small.arena.shape == (11, 2)  # the file's border
+    assert 12 < np.ptp(small.arena[:, 0]) < 15  # a round arena about 14 BL across
+    large = tracks.load_tracks(recording(LARGE, tmp_path), body_length_m=BLM)
+    assert large.position.shape == (1000, 15, 2) and large.fps == 32.0
+    m = analysis.topview_metrics(large.position, large.fps, large.arena)
+    # the figures issue 12 quotes for this recording
+    assert m["speed_cv"] == pytest.approx(0.55, abs=0.01)
+    assert m["accel_kurtosis"] == pytest.approx(8.0, abs=0.1)
+    assert m["spectrum_slope"] == pytest.approx(-3.6, abs=0.05)
+    assert m["wall_share"] < 0.01 and analysis.topview_metrics(
+        small.position, small.fps, small.arena)["wall_share"] > 0.4
+    with pytest.raises(tracks.TrackError, match="give --fps"):
+        tracks.load_tracks(recording(PLAIN, tmp_path), body_length_m=BLM)
+    plain = tracks.load_tracks(tmp_path / PLAIN, body_length_m=BLM, fps=30, body_length=1)
+    assert plain.position.shape == (300, 100, 2)
+
+
+def test_cli_errors_for_recordings_are_one_line(tmp_path, capsys):
+    ok = write_csv(tmp_path / "ok.csv", line_rows(120))
+    code, err = run_cli(["compare", str(ok), "--out", str(tmp_path / "c")], capsys)
+    assert code == 2 and "at least two" in err
+    code, err = run_cli(["compare", str(ok), str(tmp_path / "none.csv"), "--fps", "25",
+                         "--out", str(tmp_path / "c")], capsys)
+    assert code == 2 and "no such file" in err and not (tmp_path / "c").exists()
+    code, err = run_cli(["fit", str(ok), "--fps", "25", "--out",
+                         str(tmp_path / "missing" / "p.json")], capsys)
+    assert code == 2 and "does not exist" in err and "\n" not in err
+    code, err = run_cli(["analyze", str(ok), "--arena", "1,2,3", "--out", str(tmp_path)],
+                        capsys)
+    assert code == 2 and "--arena" in err
+
+
+def test_analyze_a_recording_without_matplotlib(tmp_path, capsys, monkeypatch):
+    import sys
+
+    ok = write_csv(tmp_path / "ok.csv", line_rows(120))
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    code, err = run_cli(["analyze", str(ok), "--fps", "25", "--out", str(tmp_path / "a")],
+                        capsys)
+    # as for a simulation: the numbers are written, a note says the figures were skipped
+    assert code == 0 and "figures skipped" in err and "pip install matplotlib" in err
+    assert not list((tmp_path / "a").glob("*.png"))
+    m = json.loads((tmp_path / "a" / "metrics.json").read_text())
+    assert m["source"] == "recording" and m["topview"]["speed_median"] > 0
