@@ -5,11 +5,12 @@ user profile (never a real one, see blender_env.py) and every test uses that cop
 """
 
 import importlib
-import sys
 from pathlib import Path
 
 import pytest
-from blender_env import ADDON, ROOT, enable_addon
+from blender_env import ADDON, enable_addon
+
+from tools import build_extension
 
 
 def pytest_collection_modifyitems(config, items):
@@ -23,11 +24,6 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session")
 def addon_zip(tmp_path_factory):
-    sys.path.insert(0, str(ROOT / "tools"))
-    try:
-        build_extension = importlib.import_module("build_extension")
-    finally:
-        sys.path.pop(0)
     return build_extension.build(tmp_path_factory.mktemp("dist"))
 
 
