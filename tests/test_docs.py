@@ -88,11 +88,11 @@ def test_no_machine_paths_in_the_repository():
     assert not found, found
 
 
-CODE = re.compile(r"\b([RHC])([0-9])\b(?:-[RHC]?([0-9])\b)?")
+CODE = re.compile(r"\b([RHCUJ])([0-9])\b(?:-[RHCUJ]?([0-9])\b)?")
 
 
 def test_every_equation_code_in_the_package_is_in_the_model_table():
-    """docs/MODEL.md's code table has a row for each code (R1-R3, C1-C6, H1-H4) the
+    """docs/MODEL.md's code table has a row for each code (R1-R3, C1-C6, H1-H4, U1, J1) the
     package uses, and every function it names exists in the module named."""
     import ast
 

@@ -172,6 +172,12 @@ class Actuator(_Group):
                          "enough that a brake from full speed takes 0.1 s or more to halve "
                          "the speed, although eqs. 12-16 let drag grow with u^2 (0 = "
                          "instant, as the paper)")
+    turn_jitter: float = p(0.0, 0.0, 5.0, "rad/s", "Turn Jitter",
+                           "J1: sd of a small yaw rate that wanders on its own "
+                           "(an Ornstein-Uhlenbeck process from each fish's random "
+                           "stream), so that no fish swims dead straight (0 = off)")
+    jitter_time: float = p(0.25, 0.01, 10.0, "s", "Jitter Time",
+                           "J1: correlation time of the turn jitter's yaw rate")
 
 
 @dataclass(frozen=True)
@@ -185,6 +191,11 @@ class Fin(_Group):
                       "beats at F = U / (k L)")
     fin_max_angle: float = p(25.0, 0.0, 90.0, "deg", "Max Fin Angle",
                              "theta_Fmax of eq. 18")
+    surge_ripple: float = p(0.0, 0.0, 0.9, "", "Surge Ripple",
+                            "U1: the body's speed oscillates at twice the tail-beat "
+                            "frequency, u (1 + r sin 2 phi) with phi the fin's phase of "
+                            "eq. 17 (two thrust pulses per beat), as a share r of the "
+                            "speed; the distance swum per beat is unchanged (0 = off)")
 
 
 @dataclass(frozen=True)

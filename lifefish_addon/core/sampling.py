@@ -9,6 +9,7 @@ from numpy import copyto, hypot, sin, subtract
 
 from .body import body_pose, body_quaternion
 from .params import FishParams
+from .ripple import surge
 from .state import LERP, MODE_ROW, MODULE_ROW, ROWS, School
 from .traits import Traits, unique
 from .world import SimConfig, SimResult
@@ -72,6 +73,10 @@ def result(fish: list[FishParams], config: SimConfig, P: Traits, seeds: np.ndarr
     out_module = OUT[:, MODULE_ROW].astype(np.int8)
     out_mode = OUT[:, MODE_ROW].astype(np.int8)
     sampler.OUT = None
+    ripple = P.fin.surge_ripple
+    if np.any(ripple > 0):  # U1: the speed's ripple at twice the beat, when sampled
+        out_pos, out_speed = surge(out_pos, out_speed, out_phase, out_yaw, out_pitch,
+                                   ripple, P.fin.stride * P.fin.body_length)
 
     pose = body_pose(out_phase, out_wyaw, out_speed, out_module, float(config.fps), P)
     quat = body_quaternion(out_yaw, out_pitch, pose["roll"])

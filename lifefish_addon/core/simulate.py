@@ -23,6 +23,7 @@ from . import rng
 from .actuator import Actuator
 from .body import Body, body_quaternion
 from .constraints import Constraints
+from .jitter import Jitter
 from .memory import Memory
 from .params import FishParams, ParamError
 from .sampling import Sampler, result
@@ -108,6 +109,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     selection = Selection(P, keys, dt, total_steps)
     actuator = Actuator(P, dt, n, senses.startle_on, config.tank)
     body = Body(P, dt, s)
+    jitter = Jitter(P, keys, dt)  # J1: off unless a fish has turn jitter
     constraints = Constraints(P, config, margin, senses.schooling, n)
     report_every = max(1, total_steps // 100)
 
@@ -134,6 +136,8 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         thrust(s)  # layer 4: force (eqs. 3-11), drag (eqs. 12-16), limits
         drag(s)
         limit(s)
+        if jitter.on:
+            jitter.step(s, step)
         move(s)  # layer 5: turn, fin (eqs. 17-18) and move
         constrain(s)
         take(s, step)
