@@ -544,6 +544,8 @@ def topview_metrics(position: np.ndarray, fs: float,
         "accel_kurtosis": kurtosis(acc),
         "turn_rate_median": float(np.nanmedian(kin["turn_rate"]))
         if np.isfinite(kin["turn_rate"]).any() else math.nan,
+        "turn_rate_p10": float(np.nanpercentile(kin["turn_rate"], 10))
+        if np.isfinite(kin["turn_rate"]).any() else math.nan,
         "burst_rate": burst_rate(kin["speed"], fs),
         "spectrum_slope": loglog_slope(freqs, power, spectrum_band(fs)),
         "wall_share": wall_share(pos, arena) if arena is not None else math.nan,

@@ -59,13 +59,15 @@ MIN_PULSE_S = 1.0 / 30.0  # shortest thrust pulse: half a tail beat of a 15 Hz b
 # and two steps of the default 60 Hz simulation, so that the step resolves it
 PATIENCE = 3  # rounds since the best, at least LOST worse than it, before going back
 LOST = 2.0  # two more statistics out of tolerance than the best round
+JITTER_P10 = 0.12566  # 10th percentile of |z|, z standard normal (the jitter's start)
 WALL_BRAKE_S = 0.8  # glass brake of a wall-follower whose base preset has none
 
 # statistic -> (kind, tolerance): "rel" |s/r - 1|, "abs" |s - r|, "kurt" ratio of k + 3.
 TOLERANCES: dict[str, tuple[str, float]] = {
     "speed_median": ("rel", 0.30), "speed_cv": ("rel", 0.30),
     "accel_skewness": ("abs", 0.6), "accel_kurtosis": ("kurt", 2.0),
-    "turn_rate_median": ("rel", 0.40), "burst_rate": ("rel", 0.35),
+    "turn_rate_median": ("rel", 0.40), "turn_rate_p10": ("rel", 0.50),
+    "burst_rate": ("rel", 0.35),
     "spectrum_slope": ("abs", 0.7), "wall_share": ("abs", 0.15),
 }
 
@@ -81,12 +83,14 @@ CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
     ("selection", "decision_interval", "burst_rate", -1),
     ("accelerate", "pulse_time", "accel_skewness", -1),
     ("glide", "area_w", "turn_rate_median", -1),
+    ("actuator", "turn_jitter", "turn_rate_p10", +1),
     ("habitat", "wall_distance", "wall_share", -1),
     ("habitat", "wall_weight", "wall_share", +1),
     ("senses", "view_range", "wall_share", -1),
 )
 # parameter -> the parameter whose 0 switches it off
-OFF_AT_ZERO = {("accelerate", "pulse_time"): ("accelerate", "pulse_time"),
+OFF_AT_ZERO = {("actuator", "turn_jitter"): ("actuator", "turn_jitter"),
+               ("accelerate", "pulse_time"): ("accelerate", "pulse_time"),
                ("habitat", "wall_distance"): ("habitat", "wall_distance"),
                ("habitat", "wall_weight"): ("habitat", "wall_distance")}
 
@@ -263,6 +267,7 @@ def direct_estimate(rec: Recording, base: FishParams, name: str = "Fitted",
         d["posture"]["max_pitch"] = _clip("posture", "max_pitch", 0.0)
     d["senses"]["view_range"] = _clip("senses", "view_range", WALL_VIEW_BL * blm)
     _pulse_estimate(d, labels, acc * blm, fs, base)
+    _jitter_estimate(d, turn)
     _wall_estimate(d, rec, base)
     return FishParams.from_dict(d)
 
@@ -296,6 +301,17 @@ def _pulse_estimate(d: dict, labels: np.ndarray, acc: np.ndarray, fs: float,
                                          base.accelerate.mass * a_acc * bout / pulse)
     d["selection"]["decision_interval"] = max(d["selection"]["decision_interval"],
                                               pulse_span(pulse, ramp))
+
+
+def _jitter_estimate(d: dict, turn: np.ndarray) -> None:
+    """Start rule of the turn jitter (J1), into the preset dict ``d``: on where the
+    recording's slowest turns are not straight (a 10th percentile of the turn rate
+    above 0), with the sd whose |rate| has that 10th percentile (JITTER_P10 sd, the
+    half-normal's) and the base's correlation time; refinement then moves the sd on the
+    10th percentile (the model's own turns add to the jitter's)."""
+    p10 = float(np.percentile(turn, 10)) if turn.size else 0.0
+    d["actuator"]["turn_jitter"] = (_clip("actuator", "turn_jitter", p10 / JITTER_P10)
+                                    if p10 > 0 else 0.0)
 
 
 def pulse_span(pulse: float, ramp: float) -> float:
