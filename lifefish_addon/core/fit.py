@@ -59,6 +59,8 @@ MIN_PULSE_S = 1.0 / 30.0  # shortest thrust pulse: half a tail beat of a 15 Hz b
 # and two steps of the default 60 Hz simulation, so that the step resolves it
 PATIENCE = 3  # rounds since the best, at least LOST worse than it, before going back
 LOST = 2.0  # two more statistics out of tolerance than the best round
+MIN_JITTER = 0.02  # rad/s: the smallest refined jitter (below it the model's own
+# turns set the 10th percentile, and the rounds go to the other statistics)
 JITTER_P10 = 0.12566  # 10th percentile of |z|, z standard normal (the jitter's start)
 WALL_BRAKE_S = 0.8  # glass brake of a wall-follower whose base preset has none
 
@@ -529,7 +531,7 @@ def _bounded(params: FishParams, group: str, name: str, value: float) -> float:
     """``value`` kept consistent with the rest: a decision interval of at least one
     60 Hz step and, with a thrust pulse, at least the shortest pulse and its fade; a
     pulse no longer than the interval less its fade; a preferred wall distance of at
-    least MIN_WALL_BL."""
+    least MIN_WALL_BL; a turn jitter of at least MIN_JITTER."""
     ramp = params.actuator.ramp_time
     pulse = params.accelerate.pulse_time
     if (group, name) == ("selection", "decision_interval"):
@@ -539,6 +541,8 @@ def _bounded(params: FishParams, group: str, name: str, value: float) -> float:
                    MIN_PULSE_S)
     if (group, name) == ("habitat", "wall_distance"):
         return max(value, MIN_WALL_BL)
+    if (group, name) == ("actuator", "turn_jitter"):
+        return max(value, MIN_JITTER)
     return value
 
 

@@ -252,3 +252,15 @@ def test_ctrl_c_ends_the_fit_with_one_line_and_no_preset(tmp_path):
     assert not [ln for ln in lines if not ln.startswith("fit [")][:-1], text
     assert "Traceback" not in text and not rest_out.strip()
     assert not out.exists() and not Path(f"{out}.part").exists()
+
+
+def test_the_jitter_starts_from_the_slowest_turns():
+    """J1's start rule: the sd whose half-normal |rate| has the recording's 10th
+    percentile; off where a tenth of the samples or more swim dead straight."""
+    turn = np.abs(np.random.default_rng(0).normal(0.0, 0.3, 20000))
+    d = {"actuator": {}}
+    fit._jitter_estimate(d, turn)
+    assert abs(d["actuator"]["turn_jitter"] / 0.3 - 1.0) < 0.05
+    fit._jitter_estimate(d, np.concatenate([np.zeros(300), turn[:1000]]))
+    assert d["actuator"]["turn_jitter"] == 0.0
+    assert ("actuator", "turn_jitter", "turn_rate_p10", +1) in fit.CORRECTIONS
