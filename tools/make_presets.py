@@ -49,8 +49,8 @@ RAMP = 0.1  # s: half a tail beat of a 6.5 cm fish at 0.2 m/s (0.6 x 0.065 / 0.4
 
 
 def body(thickness: float) -> dict:
-    """Collision avoidance on, with the species' body thickness."""
-    return {"thickness": thickness, "avoidance": 1.0, "avoid_reach": 2.0}
+    """Collision avoidance on, with the species' body thickness; pushed fish turn (C7)."""
+    return {"thickness": thickness, "avoidance": 1.0, "avoid_reach": 2.0, "max_slip": 15.0}
 
 
 PAPER_BODY = {"collision": body(0.25)}  # the issue's 0.2-0.4 BL, a mid value

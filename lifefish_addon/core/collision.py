@@ -25,6 +25,10 @@ its square. The equations:
   interpolated between two steps); a fish in several overlaps
   moves by the sum, and the pass repeats until no body intersects another (at most
   ``iterations`` passes).
+- C6b, with C7 on (``slip.py``): the push is shared by who closed the gap (the
+  fish's velocities along c_i - c_j, ``closing_share``), so that a fish swimming into a
+  slower one is pushed back rather than pushing it aside, and the skin is
+  ``slip.SKIN``.
 
 Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
@@ -47,6 +51,8 @@ _UP = np.array([0.0, 0.0, 1.0])
 _X = np.array([1.0, 0.0, 0.0])
 SKIN = 0.3  # gap left between pushed-apart bodies, as a share of r_i + r_j (C6); it
 # also covers the output frames interpolated between two resolved steps
+SHARE_FLOOR = 0.1  # share of the mean speed that splits a push when neither fish
+# closes the gap (C6b)
 GRID_ABOVE = 64  # smaller schools find candidate pairs from all pairs, not the grid
 
 
@@ -221,7 +227,8 @@ def _maybe_ahead(pos: np.ndarray, fwd: np.ndarray, i: np.ndarray, j: np.ndarray,
 
 def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.ndarray,
             iterations: int = 8, pairs: tuple[np.ndarray, np.ndarray] | None = None,
-            inside: Callable[[np.ndarray], np.ndarray] | None = None
+            inside: Callable[[np.ndarray], np.ndarray] | None = None,
+            vel: np.ndarray | None = None, skin: float = SKIN
             ) -> tuple[np.ndarray, np.ndarray]:
     """Push intersecting bodies apart (C6): new positions (n, 3), overlaps per fish (n,).
 
@@ -231,7 +238,9 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
     ``pairs`` (i < j), e.g. from ``pair_list``, replace the grid search while valid;
     only pairs whose centres are closer than half their lengths summed are measured.
     ``inside`` maps positions (n, 3) back into the tank after every pass (the tank's
-    containment), so that a push never leaves a fish outside it.
+    containment), so that a push never leaves a fish outside it. ``vel`` (n, 3), the
+    fish's velocities, shares each push by who closed the gap (C6b); None: half each.
+    ``skin`` is the gap left, as a share of r_i + r_j.
     """
     n = len(pos)
     hits = np.zeros(n, dtype=np.int64)
@@ -257,10 +266,11 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
         if not hit.any():
             break
         i, j, e = i[hit], j[hit], ci[hit] - cj[hit]
-        deficit = SKIN * (r[i] + r[j]) - g[hit]
+        deficit = skin * (r[i] + r[j]) - g[hit]
         if it == 0:
             hits = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
-        pos = pos + _pushes(i, j, deficit, e, fwd, length, n)
+        share = 0.5 if vel is None else closing_share(vel, i, j, e)
+        pos = pos + _pushes(i, j, deficit, e, fwd, length, n, share)
         if inside is not None:
             pos = inside(pos)
     return pos, hits
@@ -298,9 +308,27 @@ def list_stale(pos: np.ndarray, built: np.ndarray, skin: float) -> bool:
     return bool(_dot(moved, moved).max(initial=0.0) > (0.5 * skin) ** 2)
 
 
+def closing_share(vel: np.ndarray, i: np.ndarray, j: np.ndarray, e: np.ndarray
+                  ) -> np.ndarray:
+    """C6b: fish i's share (m,) of pair i, j's push, by how fast each closed the gap.
+
+    Along n = unit(c_i - c_j) fish i closes at k_i = max(0, -v_i . n) and j at
+    k_j = max(0, v_j . n); i takes (k_i + q) / (k_i + k_j + 2 q), q = SHARE_FLOOR
+    (|v_i| + |v_j|) / 2: a fish that swims into a slower one is pushed back rather than
+    pushing it aside; two fish that drift together share alike.
+    """
+    u = _unit(e)
+    ki = np.maximum(-_dot(vel[i], u), 0.0)
+    kj = np.maximum(_dot(vel[j], u), 0.0)
+    q = SHARE_FLOOR * 0.5 * (np.sqrt(_dot(vel[i], vel[i])) + np.sqrt(_dot(vel[j], vel[j])))
+    q = q + _EPS
+    return (ki + q) / (ki + kj + 2.0 * q)
+
+
 def _pushes(i: np.ndarray, j: np.ndarray, deficit: np.ndarray, e: np.ndarray,
-            fwd: np.ndarray, length: np.ndarray, n: int) -> np.ndarray:
-    """Displacements (n, 3): half the deficit each along e = c_i - c_j, i away from j.
+            fwd: np.ndarray, length: np.ndarray, n: int, share=0.5) -> np.ndarray:
+    """Displacements (n, 3): the deficit along e = c_i - c_j, i away from j, fish i
+    taking ``share`` (half, or per pair, C6b) and j the rest.
 
     Crossing axes (e = 0) separate along f_i x f_j, or, when parallel too, along a
     horizontal perpendicular of f_i: deterministic either way. A fish in several
@@ -313,9 +341,9 @@ def _pushes(i: np.ndarray, j: np.ndarray, deficit: np.ndarray, e: np.ndarray,
         parallel = _dot(cross, cross) < 1e-12
         fallback = np.where(parallel[:, None], _perpendicular(fwd[i]), _unit(cross))
         d = np.where(flat[:, None], fallback, d)
-    step = 0.5 * deficit
+    step_i, step_j = share * deficit, (1.0 - share) * deficit
     both = np.concatenate([i, j])
-    move = np.concatenate([step[:, None] * d, -step[:, None] * d])
+    move = np.concatenate([step_i[:, None] * d, -step_j[:, None] * d])
     return np.stack([np.bincount(both, weights=move[:, c], minlength=n) for c in range(3)],
                     axis=1)
 

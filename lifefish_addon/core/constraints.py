@@ -4,7 +4,9 @@ enters an obstacle or leaves the tank. Each use is counted per fish.
 A cylinder holds a fish radially and in height, a box per axis. Bodies
 (``collision.py``, C6) are resolved last, inside the tank (the clamp runs
 in every pass, so a push never leaves a fish outside it), on a Verlet pair list that
-is rebuilt only when some fish has moved half its skin since it was made.
+is rebuilt only when some fish has moved half its skin since it was made. A fish
+pushed off its course turns toward where it goes (``slip.py``, C7); the bodies are
+then resolved once more at their new headings.
 
 Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
@@ -14,11 +16,14 @@ from __future__ import annotations
 import numpy as np
 from numpy import absolute, copyto, count_nonzero, greater, maximum, minimum, subtract
 
-from . import collision
+from . import collision, slip
 from .behaviours import separate
+from .body import Body
 from .state import School
+from .traits import DEG
 from .world import SimConfig
 
+FOLLOW_PASSES = 3  # turns toward the motion (C7), each followed by the bodies (C6)
 SKIN_STEPS = 8  # steps of top speed a Verlet pair list stays valid for (at least 4)
 
 
@@ -49,6 +54,13 @@ class Constraints:
         self.centre, self.lim = tank.matrix[:3, 3], self.lim3.T.copy()
         self.tank, self.round = tank, tank.round  # a cylinder: held radially and in height
         self.r_lim, self.z_lim = self.lim3[0].copy(), self.lim3[2].copy()
+        alpha = P["max_slip"] * DEG  # C7: the slip limit, off at 0
+        self.slipping = bool(np.any(alpha > 0))
+        self.cos_slip = np.where(alpha > 0, np.cos(alpha), -2.0)  # -2: never turns
+        self.turn_cap = slip.TURN_RATE * float(config.dt)  # the most C7 turns in a step
+        self.least = slip.SLIP_SPEED * P["body_length"] * float(config.dt)
+        self.dt, self.max_pitch = float(config.dt), P["max_pitch"] * DEG
+        self.start = np.empty((3, n))
 
     def to_local(self, s: School) -> None:
         """Positions into tank coordinates (the senses read them too)."""
@@ -59,7 +71,9 @@ class Constraints:
 
     def apply(self, s: School) -> None:
         """Separate, push out of obstacles, keep inside the tank (within the margin)."""
-        pos = s.pos
+        pos, pushed = s.pos, None
+        if self.slipping:
+            copyto(self.start, pos)
         if self.separating:
             moved, pushed = separate(pos.T, self.min_sep)
             pos[:] = moved.T
@@ -75,8 +89,33 @@ class Constraints:
             self._hold_round(s)
         else:
             self._hold_box(s)
-        if self.bodies:
-            self.resolve_bodies(s)
+        hit = self.resolve_bodies(s) if self.bodies else None
+        by_fish = hit if pushed is None else pushed if hit is None else hit | pushed
+        for _ in range(FOLLOW_PASSES if self.slipping and by_fish is not None else 0):
+            turned = self._follow(s, by_fish)
+            if not (turned.any() and self.bodies):
+                break
+            again = self.resolve_bodies(s, first=False)  # the turned bodies anew
+            hit |= again
+            by_fish = by_fish | again
+        if hit is not None:
+            s.collided += hit
+
+    def _follow(self, s: School, by_fish: np.ndarray) -> np.ndarray:
+        """C7: each fish another fish pushed (``by_fish``: a body or the minimum
+        distance) more than the slip limit off its axis turns toward its realised motion
+        (the swim plus all the pushes); which did. The glass and the rocks alone turn
+        no fish: one that noses along them keeps its heading."""
+        motion = s.pos - self.start
+        motion += (s.speed * self.dt) * s.fwd
+        fwd, turned = slip.follow(s.fwd, motion, np.where(by_fish, self.least, np.inf),
+                                  self.cos_slip, self.turn_cap)
+        if not turned.any():
+            return turned
+        s.yaw[turned], s.pitch[turned] = slip.angles(fwd[:, turned], s.yaw[turned],
+                                                     self.max_pitch[turned])
+        Body.attitude(s)
+        return turned
 
     def _hold_box(self, s: School) -> None:
         """Each fish outside the box (within its margin) clamped back, counted."""
@@ -113,17 +152,21 @@ class Constraints:
             return np.clip(p - self.centre, -self.lim, self.lim) + self.centre
         return np.clip((p - self.centre) @ self.R, -self.lim, self.lim) @ self.RT + self.centre
 
-    def resolve_bodies(self, s: School) -> None:
-        """C6: push intersecting bodies apart (inside the tank), counted per fish."""
+    def resolve_bodies(self, s: School, first: bool = True) -> np.ndarray:
+        """C6: push intersecting bodies apart (inside the tank); which fish were. With
+        C7 on, the skin is ``slip.SKIN`` and the ``first`` resolution of a step shares
+        each push by who closed the gap (C6b); the later ones, after turns, halve it."""
         p = s.pos.T
         if self.pairs is None or collision.list_stale(p, self.built, self.skin):
             self.pairs = collision.pair_list(p, self.skin, self.length)
             self.built = p.copy()
         if not len(self.pairs[0]):
-            return
+            return np.zeros(s.n, dtype=bool)
+        vel = (s.speed * s.fwd).T if self.slipping and first else None
         moved, hits = collision.resolve(p, s.fwd.T, self.length, self.thickness,
-                                        pairs=self.pairs, inside=self._inside)
+                                        pairs=self.pairs, inside=self._inside, vel=vel,
+                                        skin=slip.SKIN if self.slipping else collision.SKIN)
         if moved is not p:
-            s.collided += hits > 0
             s.pos[:] = moved.T
             self.to_local(s)
+        return hits > 0

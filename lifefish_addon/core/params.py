@@ -305,6 +305,11 @@ class Collision(_Group):
                              "of fish, about 50-100 ms (e.g. Domenici 2010, J. Exp. Zool. "
                              "313A); between looks it steers by the last one (0 = every "
                              "sensing step)")
+    max_slip: float = p(15.0, 0.0, 90.0, "deg", "Max Slip",
+                        "Largest angle between a fish's body axis and its motion once a "
+                        "hard constraint (another body, the glass, the minimum distance) "
+                        "has pushed it: a push that would slide it further sideways turns "
+                        "it toward where it goes (0 = off: pushes slide fish sideways)")
 
 
 @dataclass(frozen=True)
