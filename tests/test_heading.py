@@ -76,8 +76,8 @@ def test_pushed_fish_swim_head_first_99_percent_of_the_time(preset, n, size):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 19: a few frames (1-6 a minute) still pass "
-                   "45 degrees, a slow fish struck side-on by a faster one")
+@pytest.mark.xfail(strict=True, reason="issue 19: 11-19 fish-frames a minute still pass "
+                   "45 degrees (13-131 without C7): a slow fish struck side-on")
 @pytest.mark.parametrize("preset,n,size", SCHOOLS)
 def test_no_frame_slides_past_45_degrees(preset, n, size):
     assert slide_angles(run(preset, n, size, 60)).max() < 45.0

@@ -97,8 +97,8 @@ def test_the_baked_sample_has_no_intersecting_meshes_and_swims_head_first(lf):
     assert np.percentile(ang, 99) < SLIDE_P99
 
 
-@pytest.mark.xfail(strict=True, reason="issue 19: a frame or two of the sample still pass "
-                   "45 degrees (a slow fish struck side-on by a faster one)")
+@pytest.mark.xfail(strict=True, reason="issue 19: the sample's largest frame is 62 degrees "
+                   "(90 without C7): a slow fish struck side-on")
 def test_no_frame_of_the_baked_sample_slides_past_45_degrees(lf):
     _, ang = _bake_and_measure(lf)
     assert ang.max() < SLIDE_MAX
