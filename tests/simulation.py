@@ -52,3 +52,31 @@ def tetra_school(n=30, seed=1):
     fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
     P = per_fish([load_preset("neon_tetra")] * n, np.arange(n, dtype=np.uint64))
     return pos, fwd, P
+
+
+SLIDE_SCHOOLS = [("neon_tetra", 40, (0.6, 0.3, 0.3)), ("sapphire_devil", 12, (0.6, 0.3, 0.35)),
+                 ("zebrafish", 15, (0.5, 0.3, 0.2))]  # issue 19's crowded runs
+
+
+def slide_angles(res):
+    """Degrees between body axis (mid-frame yaw, pitch) and motion (position difference
+    at the output rate), in the fish-frames faster than one body length per second."""
+    v = np.diff(res.position, axis=0) * res.fps
+    speed = np.linalg.norm(v, axis=-1)
+    yaw = 0.5 * (res.yaw[1:] + res.yaw[:-1])
+    pitch = 0.5 * (res.pitch[1:] + res.pitch[:-1])
+    f = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)], -1)
+    cos = np.sum(v * f, -1) / np.maximum(speed, 1e-12)
+    fast = speed > res.body_length[None, :]
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))[fast]
+
+
+def pushed_school(preset, n, size, seconds, max_slip=None):
+    """``n`` fish of a preset in a box of ``size`` (m), each with its own seed (0..n-1),
+    ``max_slip`` (degrees) as given or the preset's."""
+    p = load_preset(preset)
+    if max_slip is not None:
+        p = p.replace("collision", max_slip=max_slip)
+    cfg = SimConfig(tank=Tank(np.eye(4), np.array(size)), fps=24,
+                    n_frames=int(24 * seconds) + 1)
+    return simulate([p] * n, cfg, fish_seeds=list(range(n)))

@@ -1,0 +1,24 @@
+"""Issue 19's slide bounds: while faster than 1 BL/s a fish swims head first (C7)."""
+
+import numpy as np
+import pytest
+
+from tests.simulation import SLIDE_SCHOOLS, pushed_school, slide_angles
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("preset,n,size", SLIDE_SCHOOLS)
+def test_pushed_fish_swim_head_first_99_percent_of_the_time(preset, n, size):
+    """60 s at 24 fps (the issue's runs, with its pushes: bodies and glass)."""
+    res = pushed_school(preset, n, size, 60)
+    assert res.extra["collided_count"].sum() > 0  # the constraint was at work
+    ang = slide_angles(res)
+    assert np.percentile(ang, 99) < 20.0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="issue 19: 11-19 fish-frames a minute still pass "
+                   "45 degrees (13-131 without C7): a slow fish struck side-on")
+@pytest.mark.parametrize("preset,n,size", SLIDE_SCHOOLS)
+def test_no_frame_slides_past_45_degrees(preset, n, size):
+    assert slide_angles(pushed_school(preset, n, size, 60)).max() < 45.0
