@@ -26,6 +26,13 @@ TANK_CENTER = (0.0, 0.0, 0.225)
 WATER_LEVEL = 0.42
 GLASS_T = 0.006
 SAND_Z = 0.006
+# What camera rays see on the glass and the water's faces besides what lies behind
+# (camera_clear): a glow of the room's light, weighted by the surface's Fresnel factor.
+# The demo clip's shot (lens mm, location, tilt in degrees): half the tank, from below
+# the water line, its top edge level so no ray meets the water's surface from below
+# (a mirrored school), the sand and the rocks' tops along its bottom edge.
+CLOSE_CAMERA, CLOSE_SHOT = "CloseCamera", (60.0, (-0.05, -0.9, 0.36), 80.4)
+GLASS_VEIL, WATER_VEIL = (0.25, 0.31, 0.38), (0.15, 0.25, 0.31)
 SEED = 11
 FISH_COUNT = 12
 FISH_NAME = "SapphireDevil"
@@ -112,6 +119,37 @@ def shadow_transparent(mat):
     return mat
 
 
+def camera_clear(mat, veil):
+    """Let camera rays pass the material straight on (Cycles), tinted by its base colour
+    and veiled by a Fresnel-weighted glow of ``veil`` (the room light it would reflect).
+
+    The first surface a camera ray meets is then the fish or the sand, not the glass: a
+    1-sample clip denoises on clean albedo and normal guides, and the glass shows no
+    reflected (ghost) school. Other rays still refract and reflect as before.
+    """
+    nodes, links = mat.node_tree.nodes, mat.node_tree.links
+    out = next(n for n in nodes if n.type == "OUTPUT_MATERIAL" and n.target == "CYCLES")
+    shaded = out.inputs["Surface"].links[0].from_socket
+    bsdf = nodes["Principled BSDF"]
+    path = nodes.new("ShaderNodeLightPath")
+    clear = nodes.new("ShaderNodeBsdfTransparent")
+    clear.inputs["Color"].default_value = bsdf.inputs["Base Color"].default_value
+    fresnel = nodes.new("ShaderNodeFresnel")
+    fresnel.inputs["IOR"].default_value = bsdf.inputs["IOR"].default_value
+    glow = nodes.new("ShaderNodeEmission")
+    glow.inputs["Color"].default_value = (*veil, 1.0)
+    links.new(fresnel.outputs["Fac"], glow.inputs["Strength"])
+    add = nodes.new("ShaderNodeAddShader")
+    links.new(clear.outputs["BSDF"], add.inputs[0])
+    links.new(glow.outputs["Emission"], add.inputs[1])
+    mix = nodes.new("ShaderNodeMixShader")
+    links.new(path.outputs["Is Camera Ray"], mix.inputs["Fac"])
+    links.new(shaded, mix.inputs[1])
+    links.new(add.outputs["Shader"], mix.inputs[2])
+    links.new(mix.outputs["Shader"], out.inputs["Surface"])
+    return mat
+
+
 def bump_noise(mat, scale, strength):
     """Add a noise-texture bump to a principled material."""
     nodes, links = mat.node_tree.nodes, mat.node_tree.links
@@ -156,6 +194,7 @@ def build_tank(coll):
     water = shadow_transparent(
         principled("Water", (0.78, 0.92, 0.95), Roughness=0.02, IOR=1.33, Transmission_Weight=1.0)
     )
+    camera_clear(water, WATER_VEIL)
     tank = mesh_object("Tank", box_bmesh(TANK_DIMS), coll, [glass])
     tank.location = TANK_CENTER
     tank.display_type = "WIRE"
@@ -187,6 +226,7 @@ def build_tank(coll):
 
 def build_glass(coll, mat):
     """Open-top glass box of GLASS_T panes just outside the water volume."""
+    camera_clear(mat, GLASS_VEIL)
     gap = 0.001
     inner = Vector(TANK_DIMS) + Vector((2, 2, 0)) * gap
     bm = bmesh.new()
@@ -540,7 +580,8 @@ def build_school(coll, rng):
 
 # ---------------------------------------------------------- scene setup
 def build_lights_camera(coll):
-    """Top area light, key/fill lights and the front camera."""
+    """Top area light, key/fill lights, the front camera (the whole tank) and the close
+    camera of the demo clip (CLOSE_CAMERA)."""
     specs = [
         ("TopLight", (0, 0, 0.85), (0, 0, 0), 30.0, (0.9, 0.45)),
         ("KeyLight", (-0.6, -1.0, 0.9), (0.9, 0, -0.55), 20.0, (0.6, 0.6)),
@@ -553,13 +594,19 @@ def build_lights_camera(coll):
         obj = bpy.data.objects.new(name, light)
         obj.location, obj.rotation_euler = loc, rot
         coll.objects.link(obj)
-    cam = bpy.data.cameras.new("Camera")
-    cam.lens = 50.0
-    cam_obj = bpy.data.objects.new("Camera", cam)
-    cam_obj.location = (0.0, -1.68, 0.5)
-    cam_obj.rotation_euler = (math.radians(81.0), 0.0, 0.0)
-    coll.objects.link(cam_obj)
+    cam_obj = camera(coll, "Camera", 50.0, (0.0, -1.68, 0.5), 81.0)
+    camera(coll, CLOSE_CAMERA, *CLOSE_SHOT)
     bpy.context.scene.camera = cam_obj
+    return cam_obj
+
+
+def camera(coll, name, lens, location, tilt):
+    """A camera looking along +Y, tilted ``tilt`` degrees up from straight down."""
+    cam_obj = bpy.data.objects.new(name, bpy.data.cameras.new(name))
+    cam_obj.data.lens = lens
+    cam_obj.location = location
+    cam_obj.rotation_euler = (math.radians(tilt), 0.0, 0.0)
+    coll.objects.link(cam_obj)
     return cam_obj
 
 
@@ -579,7 +626,8 @@ def setup_render(scene):
     """Small, fast render defaults for Cycles and EEVEE (they travel with the file).
 
     Clamped indirect light and blurred glossy paths: no fireflies through the glass at
-    low sample counts; a seed per frame: no fixed noise pattern in a clip.
+    low sample counts; one seed for every frame: the noise left on the sand and the rocks
+    stays put from frame to frame (a clip's static scenery does not shimmer).
     """
     scene.render.engine = "CYCLES"
     scene.render.resolution_x, scene.render.resolution_y = 640, 360
@@ -590,7 +638,7 @@ def setup_render(scene):
     cyc.transmission_bounces, cyc.transparent_max_bounces = 8, 8
     cyc.caustics_reflective = cyc.caustics_refractive = False
     cyc.sample_clamp_indirect, cyc.blur_glossy = 1.0, 1.0
-    cyc.use_animated_seed = True
+    cyc.use_animated_seed, cyc.seed = False, 0
     cyc.use_denoising = oidn_available()
     if cyc.use_denoising:
         cyc.denoiser, cyc.denoising_input_passes = "OPENIMAGEDENOISE", "RGB_ALBEDO_NORMAL"

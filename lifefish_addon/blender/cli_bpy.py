@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import re
+import shutil
 import time
 from pathlib import Path
 
@@ -12,6 +13,7 @@ import bpy
 from ..core.params import list_presets, load_preset
 from .bake import BakeError, bake
 from .blender_log import BlenderLog
+from .clip_check import check_clip
 from .keys import find_fcurve
 from .props import set_params
 from .sheet import contact_sheet
@@ -162,11 +164,13 @@ def _engine_tag(name: str) -> str:
 
 def _engine(scene, tag: str, samples: int, fast: bool = False) -> None:
     """Engine and samples; ``fast``: OIDN without denoising its albedo and normal inputs
-    (half the time per frame at one sample, a little softer)."""
+    (half the time per frame at one sample, a little softer). Cycles renders every frame
+    with the same seed, so what does not move keeps its noise (no shimmer in a clip)."""
     if tag == "cycles":
         scene.render.engine = "CYCLES"
         scene.cycles.device = "CPU"
         scene.cycles.samples = samples
+        scene.cycles.use_animated_seed = False
         scene.cycles.use_denoising = _oidn()
         if fast:
             scene.cycles.denoising_prefilter = "FAST"
@@ -222,17 +226,21 @@ def _clip_range(scene, clip_frames) -> tuple:
     return tuple(clip_frames) if clip_frames else ()
 
 
-def _clip(scene, frames: tuple, samples: int, path: Path, log: BlenderLog) -> str:
-    """An MP4 of ``frames`` (first, last) with Cycles; progress every 10% (24 frames or more)."""
+def _clip(scene, frames: tuple, samples: int, out: Path, log: BlenderLog) -> list:
+    """PNG frames ``frames`` (first, last) into ``out``/clip/ with Cycles; progress every
+    10% (24 frames or more). Returns the frames' paths."""
     _engine(scene, "cycles", samples, fast=True)
-    _mp4(scene)
-    scene.frame_start, scene.frame_end = int(frames[0]), int(frames[1])
-    scene.render.filepath = str(path)
-    scene.render.use_file_extension = False
-    n, t0 = frames[1] - frames[0] + 1, time.perf_counter()
+    _png(scene)
+    first, last = int(frames[0]), int(frames[1])
+    start, end = scene.frame_start, scene.frame_end
+    scene.frame_start, scene.frame_end = first, last
+    (out / "clip").mkdir(exist_ok=True)
+    scene.render.filepath = str(out / "clip" / "frame_")
+    scene.render.use_file_extension = True
+    n, t0 = last - first + 1, time.perf_counter()
 
     def done(sc, *_):
-        k = sc.frame_current - frames[0] + 1
+        k = sc.frame_current - first + 1
         if k == n or k % max(24, n // 10) == 0:
             log.say(f"clip: frame {k}/{n}, {time.perf_counter() - t0:.0f} s")
 
@@ -241,34 +249,84 @@ def _clip(scene, frames: tuple, samples: int, path: Path, log: BlenderLog) -> st
         _render(log, animation=True)
     finally:
         bpy.app.handlers.render_post.remove(done)
+        scene.frame_start, scene.frame_end = start, end
+    return [out / "clip" / f"frame_{f:04d}.png" for f in range(first, last + 1)]
+
+
+def _encode(scene, paths: list, path: Path, log: BlenderLog) -> str:
+    """The PNG frames ``paths`` as one H.264 MP4 at the scene's size and frame rate (a
+    scene of their own in Blender's sequencer; their colours kept as they are)."""
+    enc = bpy.data.scenes.new("LifeFishEncode")
+    try:
+        r, src = enc.render, scene.render
+        r.resolution_x, r.resolution_y = src.resolution_x, src.resolution_y
+        r.resolution_percentage = src.resolution_percentage
+        r.fps, r.fps_base = src.fps, src.fps_base
+        enc.view_settings.view_transform = "Standard"
+        enc.view_settings.look = "None"
+        sed = enc.sequence_editor_create()
+        strips = sed.strips if hasattr(sed, "strips") else sed.sequences  # 4.4: strips
+        strip = strips.new_image("frames", str(paths[0]), 1, 1)
+        for p in paths[1:]:
+            strip.elements.append(Path(p).name)
+        enc.frame_start, enc.frame_end = 1, len(paths)
+        _mp4(enc)
+        r.filepath = str(path)
+        r.use_file_extension = False
+        _render(log, animation=True, scene=enc.name)
+    finally:
+        bpy.data.scenes.remove(enc)
     return str(path)
 
 
 def _sheet(scene, frames: tuple, count: int, samples: int, out: Path,
-           log: BlenderLog) -> str:
-    """``count`` frames spread over ``frames``, rendered like the clip, on one PNG."""
+           log: BlenderLog, clip: dict) -> str:
+    """``count`` frames spread over ``frames``, rendered like the clip (those of the
+    rendered clip, ``clip``: frame -> PNG, reused), on one PNG."""
     picks = sorted({int(round(f)) for f in
                     [frames[0] + (frames[1] - frames[0]) * k / max(1, count - 1)
                      for k in range(count)]})
     (out / "frames").mkdir(exist_ok=True)
-    paths = [_still(scene, "cycles", samples, f, out / "frames" / f"frame_{f:04d}.png", log,
-                    fast=True) for f in picks]
+    paths = []
+    for f in picks:
+        path = out / "frames" / f"frame_{f:04d}.png"
+        if f in clip:
+            shutil.copyfile(clip[f], path)
+        else:
+            _still(scene, "cycles", samples, f, path, log, fast=True)
+        paths.append(str(path))
     return contact_sheet(paths, out / "contact_sheet.png")
+
+
+def _camera(scene, name: str | None):
+    """The scene's camera, or the camera object ``name`` (a BakeError if there is none)."""
+    if name is None:
+        return scene.camera
+    cam = bpy.data.objects.get(name)
+    if cam is None or cam.type != "CAMERA":
+        have = ", ".join(sorted(o.name for o in bpy.data.objects if o.type == "CAMERA"))
+        raise BakeError(f"no camera object named {name!r} in this file: give one of "
+                        f"{have or 'its cameras (it has none)'}")
+    return cam
 
 
 @with_addon
 def render_file(blend, out_dir, *, engines=("CYCLES", "EEVEE"), still_frame: int | None = None,
                 clip_frames: int | tuple[int, int] | None = None, samples: int = 16,
                 clip_samples: int = 1, resolution_percentage: int | None = None,
-                sheet: int = 0) -> dict:
+                sheet: int = 0, clip_camera: str | None = None,
+                check: bool = False) -> dict:
     """Render PNG stills (one per engine), an MP4 clip and a contact sheet (Cycles).
 
     ``still_frame`` defaults to the middle of the scene range. ``clip_frames`` is a
     (first, last) pair, or a count of frames from the scene's start; None: the scene
-    range; 0, ``()`` or False: no clip. ``sheet`` frames spread over the clip (or the
-    scene range) go on ``contact_sheet.png``. Blender's own output goes to
-    ``render.log``. Returns {'cycles_still', 'eevee_still', 'clip', 'sheet'} -> written
-    path, for what was rendered.
+    range; 0, ``()`` or False: no clip. The clip's frames stay as PNGs in ``clip/``.
+    ``sheet`` frames spread over the clip (or the scene range) go on
+    ``contact_sheet.png``. ``clip_camera``: the camera object of the clip and the sheet
+    (default: the scene's camera, which the stills use). ``check``: also measure the
+    clip (``clip_check.check_clip``) into ``check.json``. Blender's own output goes to
+    ``render.log``. Returns {'cycles_still', 'eevee_still', 'clip', 'sheet', 'check'}
+    -> written path, for what was rendered.
     """
     tags = [_engine_tag(name) for name in engines]
     _open(blend)
@@ -276,6 +334,7 @@ def render_file(blend, out_dir, *, engines=("CYCLES", "EEVEE"), still_frame: int
     if scene.camera is None:
         raise BakeError(f"{blend}: scene '{scene.name}' has no camera: add one and set it "
                         "as the scene's camera (Properties > Scene > Camera)")
+    close = _camera(scene, clip_camera)
     out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
     if resolution_percentage is not None:
@@ -284,14 +343,20 @@ def render_file(blend, out_dir, *, engines=("CYCLES", "EEVEE"), still_frame: int
     if still_frame is None:
         still_frame = (scene.frame_start + scene.frame_end) // 2
     clip = _clip_range(scene, clip_frames)
-    written = {}
+    written, frames = {}, {}
     with BlenderLog(out / "render.log") as log:
         for tag in tags:
             written[f"{tag}_still"] = _still(scene, tag, samples, still_frame,
                                              out / f"still_{tag}.png", log)
+        wide, scene.camera = scene.camera, close
+        if clip:
+            paths = _clip(scene, clip, clip_samples, out, log)
+            frames = dict(zip(range(int(clip[0]), int(clip[1]) + 1), paths))
+            written["clip"] = _encode(scene, paths, out / "clip.mp4", log)
         if sheet:
             span = clip or (scene.frame_start, scene.frame_end)
-            written["sheet"] = _sheet(scene, span, sheet, clip_samples, out, log)
-        if clip:
-            written["clip"] = _clip(scene, clip, clip_samples, out / "clip.mp4", log)
+            written["sheet"] = _sheet(scene, span, sheet, clip_samples, out, log, frames)
+        if check and frames:
+            written["check"] = check_clip(scene, frames, wide, out, log,
+                                          functools.partial(_render, log))
     return written
