@@ -136,6 +136,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="frames across the clip on contact_sheet.png (0: none)")
     r.add_argument("--resolution", type=int, default=50,
                    help="render size in percent of the scene's resolution")
+    r.add_argument("--clip-camera",
+                   help="camera object of the clip and the sheet (default: the scene's)")
+    r.add_argument("--check", action="store_true",
+                   help="measure the clip (fish size, still scenery, detail, ghosts, "
+                        "colours) into check/check.json and print one summary line")
     return ap
 
 
@@ -323,7 +328,8 @@ def cmd_render(args) -> int:
     paths = _need_bpy().render_file(args.blend, args.out, engines=engines,
                                     still_frame=args.frame, clip_frames=args.clip_frames,
                                     samples=args.samples, clip_samples=args.clip_samples,
-                                    resolution_percentage=args.resolution, sheet=args.sheet)
+                                    resolution_percentage=args.resolution, sheet=args.sheet,
+                                    clip_camera=args.clip_camera, check=args.check)
     for p in (paths.values() if isinstance(paths, dict) else paths):
         print(f"wrote {p}")
     return 0

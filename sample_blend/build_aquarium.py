@@ -32,7 +32,7 @@ SAND_Z = 0.006
 # the water line, its top edge level so no ray meets the water's surface from below
 # (a mirrored school), the sand and the rocks' tops along its bottom edge.
 CLOSE_CAMERA, CLOSE_SHOT = "CloseCamera", (60.0, (-0.05, -0.9, 0.36), 80.4)
-GLASS_VEIL, WATER_VEIL = (0.25, 0.31, 0.38), (0.15, 0.25, 0.31)
+GLASS_VEIL, WATER_VEIL = (0.08, 0.1, 0.12), (0.05, 0.08, 0.1)
 SEED = 11
 FISH_COUNT = 12
 FISH_NAME = "SapphireDevil"
@@ -634,8 +634,8 @@ def setup_render(scene):
     scene.render.resolution_percentage = 100
     cyc = scene.cycles
     cyc.device, cyc.samples, cyc.preview_samples = "CPU", 16, 8
-    cyc.max_bounces, cyc.diffuse_bounces, cyc.glossy_bounces = 8, 1, 1
-    cyc.transmission_bounces, cyc.transparent_max_bounces = 8, 8
+    cyc.max_bounces, cyc.diffuse_bounces, cyc.glossy_bounces = 4, 1, 1
+    cyc.transmission_bounces, cyc.transparent_max_bounces = 4, 8  # 6 clear faces to the back
     cyc.caustics_reflective = cyc.caustics_refractive = False
     cyc.sample_clamp_indirect, cyc.blur_glossy = 1.0, 1.0
     cyc.use_animated_seed, cyc.seed = False, 0

@@ -13,7 +13,7 @@ import bpy
 from ..core.params import list_presets, load_preset
 from .bake import BakeError, bake
 from .blender_log import BlenderLog
-from .clip_check import check_clip
+from .clip_check import Swapped, check_clip, fish_bodies
 from .keys import find_fcurve
 from .props import set_params
 from .sheet import contact_sheet
@@ -228,7 +228,9 @@ def _clip_range(scene, clip_frames) -> tuple:
 
 def _clip(scene, frames: tuple, samples: int, out: Path, log: BlenderLog) -> list:
     """PNG frames ``frames`` (first, last) into ``out``/clip/ with Cycles; progress every
-    10% (24 frames or more). Returns the frames' paths."""
+    10% (24 frames or more). Returns the frames' paths. The fish cast no shadows in the
+    clip: at one sample a soft shadow is speckle that moves with the fish, and the sand
+    and the rocks would shimmer under it (0.6/255 a frame with, 0.25 without)."""
     _engine(scene, "cycles", samples, fast=True)
     _png(scene)
     first, last = int(frames[0]), int(frames[1])
@@ -246,7 +248,8 @@ def _clip(scene, frames: tuple, samples: int, out: Path, log: BlenderLog) -> lis
 
     bpy.app.handlers.render_post.append(done)
     try:
-        _render(log, animation=True)
+        with Swapped([(o, "visible_shadow", False) for o in fish_bodies(scene)]):
+            _render(log, animation=True)
     finally:
         bpy.app.handlers.render_post.remove(done)
         scene.frame_start, scene.frame_end = start, end
