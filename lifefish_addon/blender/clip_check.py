@@ -160,19 +160,33 @@ def index_image(scene, frame: int, path: Path, render) -> np.ndarray:
     return np.rint(px[..., 0] * 256.0).astype(int)
 
 
-def stillness(scene, cam, frames: dict, ids: np.ndarray) -> dict:
+def fish_lengths(outlines: dict, least: float = 60.0) -> dict:
+    """Lengths (px) of the whole fish in frame over ``outlines`` (frame -> fish_outlines):
+    their median, the lowest frame's median, the fish in view a frame and the percent of
+    frames whose median is ``least`` or more."""
+    per = [[o[0] for o in frame.values() if o[1]] for frame in outlines.values()]
+    every = [x for got in per for x in got]
+    medians = np.array([np.median(got) if got else 0.0 for got in per])
+    return {"median": float(np.median(every)) if every else 0.0,
+            "min_frame_median": float(medians.min()),
+            "in_view": float(len(every) / len(per)),
+            "frames_over_pct": float(100.0 * (medians >= least).mean()), "least": least}
+
+
+def stillness(frames: dict, outlines: dict, ids: np.ndarray) -> dict:
     """Mean absolute change (of 255) between consecutive clip frames on the sand and on
     the rocks (their pixels in ``ids``, one pixel in from their edges), away from every
-    fish's box in either frame; the mean over the pairs and the worst pair."""
+    fish's box in either frame (``outlines``: frame -> fish_outlines); the mean over the
+    pairs and the worst pair."""
     inner = ids.copy()
     for axis in (0, 1):
         for step in (-1, 1):
             inner[np.roll(ids, step, axis) != ids] = 0
     keys = sorted(frames)
-    prev, boxes = read_png(frames[keys[0]]), fish_outlines(scene, cam, keys[0])
+    prev, boxes = read_png(frames[keys[0]]), outlines[keys[0]]
     change = {SAND: [], ROCK: []}
     for f in keys[1:]:
-        cur, now = read_png(frames[f]), fish_outlines(scene, cam, f)
+        cur, now = read_png(frames[f]), outlines[f]
         free = ~(box_mask(boxes, ids.shape) | box_mask(now, ids.shape))
         diff = np.abs(cur - prev).mean(2)
         for idx, got in change.items():
@@ -243,16 +257,12 @@ def measure(scene, frames: dict, wide, out: Path, render) -> dict:
                     for k in range(SHEET)})
     w, h = size_px(scene)
     min_area = max(8, round(w * h / 1500))
-    lengths, medians, seen, detail = [], [], {}, {"fish": 0, "eyes": 0, "fins": 0}
-    ids0 = None
+    outlines = {f: fish_outlines(scene, cam, f) for f in keys}
+    seen, detail, ids0 = {}, {"fish": 0, "eyes": 0, "fins": 0}, None
     for f in picks:
         ids = index_image(scene, f, out / f"ids_{f:04d}.exr", render)
         ids0 = ids if ids0 is None else ids0
-        outlines = fish_outlines(scene, cam, f)
-        got = [o[0] for o in outlines.values() if o[1]]
-        lengths += got
-        medians.append(float(np.median(got)) if got else 0.0)
-        for name, (eye, fin, hue, val) in fish_detail(read_png(frames[f]), ids, outlines,
+        for name, (eye, fin, hue, val) in fish_detail(read_png(frames[f]), ids, outlines[f],
                                                       min_area).items():
             detail["fish"] += 1
             detail["eyes"] += eye
@@ -263,9 +273,8 @@ def measure(scene, frames: dict, wide, out: Path, render) -> dict:
     hues, vals = [x for x in hues if x == x], [y for y in vals if y == y]
     mid = picks[len(picks) // 2]
     return {"frames": picks, "size": [w, h],
-            "fish_px": {"median": float(np.median(lengths)) if lengths else 0.0,
-                        "min_frame_median": min(medians), "in_view": len(lengths)},
-            "still": stillness(scene, cam, frames, ids0), "detail": detail,
+            "fish_px": fish_lengths(outlines, 60.0 * w / 640.0),
+            "still": stillness(frames, outlines, ids0), "detail": detail,
             "ghost_pct": {"clip": ghost_share(scene, cam, mid, out, render, "clip"),
                           "wide": ghost_share(scene, wide, mid, out, render, "wide")},
             "hue_spread_deg": spread(hues),
@@ -279,12 +288,13 @@ def summary(m: dict) -> str:
     def fig(x):
         return "n/a" if x["mean"] is None else f"{x['mean']:.2f}/255 (worst {x['worst']:.2f})"
 
-    return (f"clip check: fish {fp['median']:.0f} px long (median of "
-            f"{fp['in_view']} in view over {len(m['frames'])} frames, lowest frame "
-            f"{fp['min_frame_median']:.0f}) at {m['size'][0]}x{m['size'][1]}"
-            f"; sand changes {fig(st['sand'])}"
-            f", rocks {fig(st['rocks'])} a frame over {st['sand']['pairs']} pairs; eyes on "
-            f"{d['eyes']}/{d['fish']} fish, yellow fins on {d['fins']}/{d['fish']}; ghost "
+    return (f"clip check: fish {fp['median']:.0f} px long at {m['size'][0]}x"
+            f"{m['size'][1]} (median; {fp['in_view']:.1f} in view a frame; a frame's median "
+            f"{fp['least']:.0f} px or more in {fp['frames_over_pct']:.0f}% of the "
+            f"{st['sand']['pairs'] + 1} frames, lowest {fp['min_frame_median']:.0f})"
+            f"; sand changes {fig(st['sand'])}, rocks {fig(st['rocks'])} a frame; eyes on "
+            f"{d['eyes']}/{d['fish']} fish, yellow fins on {d['fins']}/{d['fish']} (in "
+            f"{len(m['frames'])} frames); ghost "
             f"school {g['clip']:.2f}% of the clip's frame, {g['wide']:.2f}% of the wide "
             f"shot's; fish hue spread {m['hue_spread_deg']:.0f} deg, value spread "
             f"{m['value_spread_pct']:.0f}%")

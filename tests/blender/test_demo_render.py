@@ -13,7 +13,8 @@ bpy = pytest.importorskip("bpy")
 from blender_env import ROOT  # noqa: E402
 
 SAMPLE = ROOT / "sample_blend" / "aquarium.blend"
-PCT = 25  # 160x90: the demo's fish length and stillness, scaled down
+PCT = 50  # 320x180: the demo's stillness and ghosts on a smaller frame (at 25% the
+# denoiser has too few pixels to hold the rocks still)
 
 
 def modules(installed):
@@ -34,20 +35,26 @@ def test_projection_matches_world_to_camera_view(installed):
     w, h = check.size_px(scene)
     for p, g in zip(pts, got):
         ref = world_to_camera_view(scene, cam, Vector(p))
-        np.testing.assert_allclose(g, (ref.x * w, (1 - ref.y) * h, ref.z), atol=1e-6)
+        # px and depth; mathutils works in float32
+        np.testing.assert_allclose(g, (ref.x * w, (1 - ref.y) * h, ref.z), atol=1e-3)
 
 
 @pytest.mark.slow
 def test_demo_clip_keeps_the_fish_large_and_the_scenery_still(installed, tmp_path):
-    cli, _ = modules(installed)
+    cli, check = modules(installed)
     baked = cli.bake_file(SAMPLE, tmp_path / "baked.blend")["blend"]
+    scene = bpy.context.scene
+    scene.render.resolution_percentage = 100  # the shot itself, every 4th frame: 640x360
+    cam = bpy.data.objects["CloseCamera"]
+    sizes = check.fish_lengths({f: check.fish_outlines(scene, cam, f)
+                                for f in range(scene.frame_start, scene.frame_end + 1, 4)})
+    assert sizes["median"] >= 60 and sizes["in_view"] >= 4, sizes
     out = tmp_path / "out"
     paths = cli.render_file(baked, out, engines=(), clip_frames=(118, 120), clip_samples=1,
                             resolution_percentage=PCT, clip_camera="CloseCamera", check=True)
     m = json.loads(Path(paths["check"]).read_text())
-    assert m["size"] == [160, 90]
-    assert m["fish_px"]["in_view"] >= 3
-    assert m["fish_px"]["median"] >= 60 * PCT / 100
+    assert m["size"] == [320, 180]
+    assert m["fish_px"]["in_view"] >= 3 and m["fish_px"]["least"] == 60 * PCT / 100
     for part in ("sand", "rocks"):
         assert m["still"][part]["pairs"] == 2
         assert m["still"][part]["mean"] < 0.5, m["summary"]
