@@ -226,6 +226,11 @@ def _clip_range(scene, clip_frames) -> tuple:
     return tuple(clip_frames) if clip_frames else ()
 
 
+def _unshadowed(scene) -> Swapped:
+    """The fish cast no shadows in the clip and the sheet (see ``_clip``)."""
+    return Swapped([(o, "visible_shadow", False) for o in fish_bodies(scene)])
+
+
 def _clip(scene, frames: tuple, samples: int, out: Path, log: BlenderLog) -> list:
     """PNG frames ``frames`` (first, last) into ``out``/clip/ with Cycles; progress every
     10% (24 frames or more). Returns the frames' paths. The fish cast no shadows in the
@@ -248,7 +253,7 @@ def _clip(scene, frames: tuple, samples: int, out: Path, log: BlenderLog) -> lis
 
     bpy.app.handlers.render_post.append(done)
     try:
-        with Swapped([(o, "visible_shadow", False) for o in fish_bodies(scene)]):
+        with _unshadowed(scene):
             _render(log, animation=True)
     finally:
         bpy.app.handlers.render_post.remove(done)
@@ -296,7 +301,8 @@ def _sheet(scene, frames: tuple, count: int, samples: int, out: Path,
         if f in clip:
             shutil.copyfile(clip[f], path)
         else:
-            _still(scene, "cycles", samples, f, path, log, fast=True)
+            with _unshadowed(scene):
+                _still(scene, "cycles", samples, f, path, log, fast=True)
         paths.append(str(path))
     return contact_sheet(paths, out / "contact_sheet.png")
 

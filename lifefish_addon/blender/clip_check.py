@@ -17,7 +17,6 @@ import numpy as np
 
 STATIC, CLEAR = "Decor", ("Glass", "Water")
 SAND, ROCK, FISH0 = 1, 2, 10  # pass indices of the object-index render
-GHOST_LEVEL = 8.0  # a ghost pixel changes by more than this (of 255) without reflected fish
 SHEET = 6  # frames checked for detail and colour
 
 
@@ -228,21 +227,33 @@ def fish_detail(png: np.ndarray, ids: np.ndarray, outlines: dict, min_area: int)
     return out
 
 
-def ghost_share(scene, cam, frame: int, out: Path, render, tag: str) -> float:
-    """Percent of the frame, away from the fish, that changes by more than GHOST_LEVEL
-    when the fish are hidden from reflections (glossy rays): the ghost school's share."""
-    fish = fish_bodies(scene)
-    paths = [out / f"ghost_{tag}_{k}.png" for k in ("with", "without")]
-    for path, hide in zip(paths, (False, True)):
-        with Swapped([(scene, "camera", cam), (scene.render, "filepath", str(path))]
-                     + [(o, "visible_glossy", not hide) for o in fish]):
-            scene.frame_set(int(frame))
-            render(write_still=True)
-    with Swapped([(scene, "camera", cam)]):
-        boxes = fish_outlines(scene, cam, frame)
-    a, b = read_png(paths[0]), read_png(paths[1])
-    ghost = (np.abs(a - b).max(2) > GHOST_LEVEL) & ~box_mask(boxes, a.shape[:2])
-    return 100.0 * float(ghost.mean())
+def ghost_share(png: np.ndarray, ids: np.ndarray, grow: int = 4) -> float:
+    """Fish-blue pixels (hue 215-250 degrees, saturation over 0.55) farther than ``grow``
+    px from every fish in ``ids``, per fish-blue pixel on the fish, in percent: a second
+    (reflected or refracted) image of the school shows as blue fish where there are none.
+    """
+    h, s, v = hsv(png.reshape(-1, 3) / 255.0)
+    blue = ((h > 215) & (h < 250) & (s > 0.55) & (v > 0.3)).reshape(ids.shape)
+    fish = ids >= FISH0
+    near = fish.copy()
+    for _ in range(grow):
+        g = near.copy()
+        g[1:] |= near[:-1]
+        g[:-1] |= near[1:]
+        g[:, 1:] |= near[:, :-1]
+        g[:, :-1] |= near[:, 1:]
+        near = g
+    return 100.0 * float((blue & ~near).sum()) / max(1, int((blue & fish).sum()))
+
+
+def wide_ghost(scene, wide, frame: int, out: Path, render) -> float:
+    """``ghost_share`` of the stills' camera ``wide`` at ``frame``, rendered like the clip."""
+    path = out / f"wide_{frame:04d}.png"
+    with Swapped([(scene, "camera", wide), (scene.render, "filepath", str(path))]):
+        scene.frame_set(int(frame))
+        render(write_still=True)
+        ids = index_image(scene, frame, out / f"wide_ids_{frame:04d}.exr", render)
+    return ghost_share(read_png(path), ids)
 
 
 def spread(values) -> float:
@@ -258,11 +269,12 @@ def measure(scene, frames: dict, wide, out: Path, render) -> dict:
     w, h = size_px(scene)
     min_area = max(8, round(w * h / 1500))
     outlines = {f: fish_outlines(scene, cam, f) for f in keys}
-    seen, detail, ids0 = {}, {"fish": 0, "eyes": 0, "fins": 0}, None
+    seen, detail, ids0, ghosts = {}, {"fish": 0, "eyes": 0, "fins": 0}, None, []
     for f in picks:
         ids = index_image(scene, f, out / f"ids_{f:04d}.exr", render)
-        ids0 = ids if ids0 is None else ids0
-        for name, (eye, fin, hue, val) in fish_detail(read_png(frames[f]), ids, outlines[f],
+        ids0, png = ids if ids0 is None else ids0, read_png(frames[f])
+        ghosts.append(ghost_share(png, ids))
+        for name, (eye, fin, hue, val) in fish_detail(png, ids, outlines[f],
                                                       min_area).items():
             detail["fish"] += 1
             detail["eyes"] += eye
@@ -275,8 +287,8 @@ def measure(scene, frames: dict, wide, out: Path, render) -> dict:
     return {"frames": picks, "size": [w, h],
             "fish_px": fish_lengths(outlines, 60.0 * w / 640.0),
             "still": stillness(frames, outlines, ids0), "detail": detail,
-            "ghost_pct": {"clip": ghost_share(scene, cam, mid, out, render, "clip"),
-                          "wide": ghost_share(scene, wide, mid, out, render, "wide")},
+            "ghost_pct": {"clip": float(np.mean(ghosts)),
+                          "wide": wide_ghost(scene, wide, mid, out, render)},
             "hue_spread_deg": spread(hues),
             "value_spread_pct": 100.0 * spread(vals) / np.mean(vals) if vals else 0.0}
 
@@ -295,8 +307,8 @@ def summary(m: dict) -> str:
             f"; sand changes {fig(st['sand'])}, rocks {fig(st['rocks'])} a frame; eyes on "
             f"{d['eyes']}/{d['fish']} fish, yellow fins on {d['fins']}/{d['fish']} (in "
             f"{len(m['frames'])} frames); ghost "
-            f"school {g['clip']:.2f}% of the clip's frame, {g['wide']:.2f}% of the wide "
-            f"shot's; fish hue spread {m['hue_spread_deg']:.0f} deg, value spread "
+            f"school {g['clip']:.1f}% of the fish's blue off them ({g['wide']:.1f}% in the "
+            f"wide shot); fish hue spread {m['hue_spread_deg']:.0f} deg, value spread "
             f"{m['value_spread_pct']:.0f}%")
 
 
