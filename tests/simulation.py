@@ -80,3 +80,10 @@ def pushed_school(preset, n, size, seconds, max_slip=None):
     cfg = SimConfig(tank=Tank(np.eye(4), np.array(size)), fps=24,
                     n_frames=int(24 * seconds) + 1)
     return simulate([p] * n, cfg, fish_seeds=list(range(n)))
+
+
+def open_water(fish, n: int = 3):
+    """``n`` copies of ``fish`` for 200 frames at 50 fps in a 1 x 1 x 0.5 m box (seed 3)."""
+    cfg = SimConfig(tank=Tank(np.eye(4), np.array([1.0, 1.0, 0.5])), fps=50, n_frames=200,
+                    seed=3)
+    return simulate([fish] * n, cfg)

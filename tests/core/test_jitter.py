@@ -8,7 +8,7 @@ import numpy as np
 
 from lifefish_addon.core import params, rng
 from lifefish_addon.core.jitter import Jitter, normal
-from lifefish_addon.core.simulate import SimConfig, Tank, simulate
+from tests.simulation import open_water
 
 
 def _traits(sd: float, tau: float, n: int):
@@ -50,19 +50,13 @@ def test_each_fish_jitters_on_its_own_stream():
     assert not np.allclose(a, c)
 
 
-def _run(fish: params.FishParams, n: int = 3):
-    cfg = SimConfig(tank=Tank(np.eye(4), np.array([1.0, 1.0, 0.5])), fps=50, n_frames=200,
-                    seed=3)
-    return simulate([fish] * n, cfg)
-
-
 def test_no_jitter_is_todays_motion_and_jitter_changes_it():
     base = params.load_preset("zebrafish")
     assert base.actuator.turn_jitter == 0.0 and params.FishParams().actuator.turn_jitter == 0
-    today = _run(base)
-    off = _run(base.replace("actuator", jitter_time=3.0))  # a time alone switches nothing
+    today = open_water(base)
+    off = open_water(base.replace("actuator", jitter_time=3.0))  # a time alone switches nothing
     assert np.allclose(off.position, today.position, atol=1e-12)
-    on = _run(base.replace("actuator", turn_jitter=0.5))
+    on = open_water(base.replace("actuator", turn_jitter=0.5))
     assert np.abs(on.position - today.position).max() > 1e-3
-    again = _run(base.replace("actuator", turn_jitter=0.5))
+    again = open_water(base.replace("actuator", turn_jitter=0.5))
     assert np.allclose(on.position, again.position, atol=1e-12)

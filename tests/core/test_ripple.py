@@ -7,7 +7,7 @@ import numpy as np
 
 from lifefish_addon.core import params
 from lifefish_addon.core.ripple import surge
-from lifefish_addon.core.simulate import SimConfig, Tank, simulate
+from tests.simulation import open_water
 
 
 def _straight(fps: float = 200.0, seconds: float = 4.0, speed: float = 0.2,
@@ -48,15 +48,9 @@ def test_the_ripple_follows_the_heading_and_starts_in_place():
     assert np.abs(out[:, 0, 1] - pos[:, 0, 1]).max() > 1e-4
 
 
-def _run(fish: params.FishParams, n: int = 3):
-    cfg = SimConfig(tank=Tank(np.eye(4), np.array([1.0, 1.0, 0.5])), fps=50, n_frames=200,
-                    seed=3)
-    return simulate([fish] * n, cfg)
-
-
 def test_the_ripple_is_output_only_and_off_at_zero():
     base = params.load_preset("zebrafish")
-    off, on = _run(base), _run(base.replace("fin", surge_ripple=0.6))
+    off, on = open_water(base), open_water(base.replace("fin", surge_ripple=0.6))
     assert np.allclose(on.fin_phase, off.fin_phase, atol=1e-12)  # same trajectory beneath
     assert np.allclose(on.yaw, off.yaw, atol=1e-12)
     k_l = base.fin.stride * base.fin.body_length
