@@ -51,8 +51,11 @@ def test_each_fish_jitters_on_its_own_stream():
 
 
 def test_no_jitter_is_todays_motion_and_jitter_changes_it():
-    base = params.load_preset("zebrafish")
-    assert base.actuator.turn_jitter == 0.0 and params.FishParams().actuator.turn_jitter == 0
+    # off by default and in the hand-made presets; the fitted zebrafish has its own
+    assert params.FishParams().actuator.turn_jitter == 0
+    assert params.load_preset("sapphire_devil").actuator.turn_jitter == 0
+    assert params.load_preset("zebrafish").actuator.turn_jitter > 0
+    base = params.load_preset("zebrafish").replace("actuator", turn_jitter=0.0)
     today = open_water(base)
     off = open_water(base.replace("actuator", jitter_time=3.0))  # a time alone switches nothing
     assert np.allclose(off.position, today.position, atol=1e-12)
