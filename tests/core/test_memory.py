@@ -99,7 +99,10 @@ def test_startle_flight_then_calm():
     ppos = np.array([Points(times, path).at(t)[0] for t in res.time])
     dist = np.linalg.norm(res.position[:, startled] - ppos[:, None], axis=2)
     # Fish move away: distance rises during the flight, from its value at the startle.
+    # Judged on the school (about 10 startled fish), not on a share of them: a 70% share
+    # of 10 fish passes or fails with the CPU's last bits (7 of 10 with AVX2's kernels).
     onset = np.argmax(res.extra["fear"][:, startled] > 0.9, axis=0)
     later = np.minimum(onset + fps // 2, len(res.time) - 1)
     cols = np.arange(startled.sum())
-    assert np.mean(dist[later, cols] > dist[onset, cols]) > 0.7
+    gain = dist[later, cols] / dist[onset, cols]
+    assert np.mean(gain > 1.0) > 0.5 and np.median(gain) > 1.2
