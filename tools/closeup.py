@@ -12,17 +12,14 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from lifefish_addon.blender.clip_check import FISH0, read_png
+from lifefish_addon.blender.clip_check import FISH0, read_ids, read_png
 
 
 def main(render_dir: str, out_path: str, pad: int = 12, scale: int = 3) -> None:
     root = Path(render_dir)
     check = json.loads((root / "check" / "check.json").read_text())
     f = check["frames"][len(check["frames"]) // 2]
-    img = bpy.data.images.load(str(root / "check" / f"ids_{f:04d}.exr"))
-    px = np.empty(img.size[0] * img.size[1] * img.channels, np.float32)
-    img.pixels.foreach_get(px)
-    ids = np.rint(px.reshape(img.size[1], img.size[0], -1)[::-1, :, 0] * 256).astype(int)
+    ids = read_ids(root / "check" / f"ids_{f:04d}.exr")
     h, w = ids.shape
     best = None
     for k in np.unique(ids[ids >= FISH0]):

@@ -72,16 +72,25 @@ def fish_outlines(scene, cam, frame: int) -> dict:
     return out
 
 
-def read_png(path) -> np.ndarray:
-    """(h, w, 3) values 0-255, top row first."""
+def image_pixels(path) -> np.ndarray:
+    """(h, w, channels) of the image file at ``path`` as Blender stores it, top row first."""
     img = bpy.data.images.load(str(path))
     try:
         px = np.empty(img.size[0] * img.size[1] * img.channels, np.float32)
         img.pixels.foreach_get(px)
-        px = px.reshape(img.size[1], img.size[0], img.channels)[::-1, :, :3]
+        return px.reshape(img.size[1], img.size[0], img.channels)[::-1]
     finally:
         bpy.data.images.remove(img)
-    return px * 255.0
+
+
+def read_png(path) -> np.ndarray:
+    """(h, w, 3) values 0-255, top row first."""
+    return image_pixels(path)[..., :3] * 255.0
+
+
+def read_ids(path) -> np.ndarray:
+    """(h, w) pass indices of an object-index render (``index_image``) saved at ``path``."""
+    return np.rint(image_pixels(path)[..., 0] * 256.0).astype(int)
 
 
 def box_mask(outlines: dict, shape, pad: int = 3) -> np.ndarray:
@@ -149,14 +158,7 @@ def index_image(scene, frame: int, path: Path, render) -> np.ndarray:
             render(write_still=True)
     finally:
         bpy.data.materials.remove(mat)
-    img = bpy.data.images.load(str(path))
-    try:
-        px = np.empty(img.size[0] * img.size[1] * img.channels, np.float32)
-        img.pixels.foreach_get(px)
-        px = px.reshape(img.size[1], img.size[0], img.channels)[::-1]
-    finally:
-        bpy.data.images.remove(img)
-    return np.rint(px[..., 0] * 256.0).astype(int)
+    return read_ids(path)
 
 
 def fish_lengths(outlines: dict, least: float = 60.0) -> dict:
