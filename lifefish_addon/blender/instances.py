@@ -22,6 +22,7 @@ import numpy as np
 from mathutils import Matrix
 
 from ..core import crowd, mapping
+from .world import size_undone
 
 RECORD = "lifefish_school"  # ID property of a school object: what its bake made and hid
 RANDOM_ATTR, EULER_ATTR, PHASE_ATTR = "lf_random", "lf_euler", "lf_phase"
@@ -77,11 +78,8 @@ def model_mesh(fish, job, unit_scale: float):
 
     fix = mapping.quat_to_matrix(mapping.body_to_model(
         np.array([[1.0, 0, 0, 0]]), job.forward, job.up)[0])
-    scale = np.array(fish.matrix_world.to_scale())
-    lf = fish.lifefish
-    if lf.baked_scale:  # a keyed bake's size on it: the model at its own scale
-        now = np.array(fish.scale)
-        scale *= np.divide(np.array(lf.rest_scale), now, out=np.ones(3), where=now != 0)
+    # a keyed bake's size on it: the model at its own scale
+    scale = np.array(fish.matrix_world.to_scale()) * size_undone(fish)
     basis = Matrix(fix.tolist()).to_4x4() @ Matrix.Diagonal((*scale, 1.0))
     parts = _parts(fish)
     if not parts:

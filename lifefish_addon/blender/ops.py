@@ -22,7 +22,7 @@ from .errors import BakeError
 from .fish import FISH_TYPES, collect, fish_params
 from .props import set_params
 from .worker import Worker
-from .world import tank_of, unit_scale
+from .world import size_undone, tank_of, unit_scale
 from .write import clear
 
 
@@ -363,11 +363,7 @@ def _rest_world(tmpl) -> np.ndarray:
     """The template's world matrix at its own scale: without the size a bake keyed
     (copies are sized by the bake, each by its own Variety factor)."""
     m = np.array(tmpl.matrix_world)
-    lf = tmpl.lifefish
-    if lf.baked_scale:
-        now = np.array(tmpl.scale)
-        ratio = np.divide(np.array(lf.rest_scale), now, out=np.ones(3), where=now != 0)
-        m[:3, :3] = m[:3, :3] * ratio
+    m[:3, :3] = m[:3, :3] * size_undone(tmpl)
     return m
 
 

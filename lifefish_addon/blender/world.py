@@ -111,6 +111,16 @@ def parent_space(obj) -> np.ndarray | None:
     return np.array(obj.parent.matrix_world) @ np.array(obj.matrix_parent_inverse)
 
 
+def size_undone(obj) -> np.ndarray:
+    """(3,) factors that take the object's scale back to its own: ones unless a bake
+    keyed its size (Size from Mesh, ``baked_scale``)."""
+    lf = obj.lifefish
+    if not lf.baked_scale:
+        return np.ones(3)
+    now = np.array(obj.scale)
+    return np.divide(np.array(lf.rest_scale), now, out=np.ones(3), where=now != 0)
+
+
 def rest_basis(obj) -> np.ndarray:
     """The fish's own transform before any bake (its current one if never baked)."""
     lf = obj.lifefish
