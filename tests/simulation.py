@@ -58,17 +58,31 @@ SLIDE_SCHOOLS = [("neon_tetra", 40, (0.6, 0.3, 0.3)), ("sapphire_devil", 12, (0.
                  ("zebrafish", 15, (0.5, 0.3, 0.2))]  # issue 19's crowded runs
 
 
-def slide_angles(res):
-    """Degrees between body axis (mid-frame yaw, pitch) and motion (position difference
-    at the output rate), in the fish-frames faster than one body length per second."""
-    v = np.diff(res.position, axis=0) * res.fps
+def angles_to_motion(positions, mid_axes, lengths, fps):
+    """Degrees between the unit body axes between frames ``mid_axes`` (T-1, N, 3) and
+    the motion (position difference at ``fps``), in the fish-frames faster than one body
+    length (``lengths`` (N,)) per second."""
+    v = np.diff(positions, axis=0) * fps
     speed = np.linalg.norm(v, axis=-1)
+    cos = np.sum(v * mid_axes, -1) / np.maximum(speed, 1e-12)
+    fast = speed > lengths[None, :]
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))[fast]
+
+
+def slide_angles(res):
+    """``angles_to_motion`` of a run, its body axis from the mid-frame yaw and pitch."""
     yaw = 0.5 * (res.yaw[1:] + res.yaw[:-1])
     pitch = 0.5 * (res.pitch[1:] + res.pitch[:-1])
     f = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)], -1)
-    cos = np.sum(v * f, -1) / np.maximum(speed, 1e-12)
-    fast = speed > res.body_length[None, :]
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))[fast]
+    return angles_to_motion(res.position, f, res.body_length, res.fps)
+
+
+def slide_angles_of_axes(positions, axes, lengths, fps):
+    """``angles_to_motion`` of per-frame positions and unit axes (T, N, 3), the body
+    axis between two frames their normalised sum."""
+    mid = axes[1:] + axes[:-1]
+    return angles_to_motion(positions, mid / np.linalg.norm(mid, axis=-1, keepdims=True),
+                            lengths, fps)
 
 
 def pushed_school(preset, n, size, seconds, max_slip=None):

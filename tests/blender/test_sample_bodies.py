@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from blender_env import ROOT
 
+from tests.simulation import slide_angles_of_axes
+
 bpy = pytest.importorskip("bpy")
 bvhtree = pytest.importorskip("mathutils.bvhtree")
 
@@ -51,17 +53,6 @@ def _overlaps(meshes):
     return hits
 
 
-def _slide_angles(positions, axes, lengths, fps):
-    """Angles (degrees) between body axis and motion in the frames faster than 1 BL/s."""
-    v = np.diff(positions, axis=0) * fps
-    speed = np.linalg.norm(v, axis=-1)
-    axis = axes[1:] + axes[:-1]
-    axis /= np.linalg.norm(axis, axis=-1, keepdims=True)
-    cos = np.einsum("tnk,tnk->tn", v, axis) / np.maximum(speed, 1e-12)
-    fast = speed > lengths[None, :]
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))[fast]
-
-
 def _bake_and_measure(lf):
     """Bake the sample; its intersecting (frame, fish, fish) and slide angles."""
     bpy.ops.wm.open_mainfile(filepath=str(SAMPLE))
@@ -83,7 +74,7 @@ def _bake_and_measure(lf):
     assert _overlaps([(v, polys), (v + [0.0, 0.001, 0.0], polys)]) == [(0, 1)]
     lengths = np.array([max(body.dimensions) for _, body in fish])
     fps = scene.render.fps / scene.render.fps_base
-    ang = _slide_angles(np.array(pos), np.array(axes), lengths, fps)
+    ang = slide_angles_of_axes(np.array(pos), np.array(axes), lengths, fps)
     assert len(ang) > 0
     print(f"{len(touching)} fish-pair-frames intersect (e.g. {touching[:3]}); slide p99 "
           f"{np.percentile(ang, 99):.1f}, max {ang.max():.1f} degrees over {len(ang)} "
@@ -97,7 +88,7 @@ def test_the_baked_sample_has_no_intersecting_meshes_and_swims_head_first(lf):
     assert np.percentile(ang, 99) < SLIDE_P99
 
 
-@pytest.mark.xfail(strict=True, reason="issue 19: the sample's largest frame is 62 degrees "
+@pytest.mark.xfail(strict=True, reason="issue 19: the sample's largest frame is 71 degrees "
                    "(90 without C7): a slow fish struck side-on")
 def test_no_frame_of_the_baked_sample_slides_past_45_degrees(lf):
     _, ang = _bake_and_measure(lf)
