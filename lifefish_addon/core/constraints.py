@@ -89,7 +89,8 @@ class Constraints:
             self._hold_box(s)
         hit = self.resolve_bodies(s) if self.bodies else None
         by_fish = hit if pushed is None else pushed if hit is None else hit | pushed
-        for _ in range(FOLLOW_PASSES if self.slipping and by_fish is not None else 0):
+        follow = self.slipping and by_fish is not None and bool(by_fish.any())
+        for _ in range(FOLLOW_PASSES if follow else 0):  # C7, for the fish pushed
             turned = self._follow(s, by_fish)
             if not (turned.any() and self.bodies):
                 break
