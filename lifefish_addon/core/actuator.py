@@ -86,6 +86,8 @@ class Actuator:
         self.g_speed, self.g_pitch, self.g_yaw = np.zeros(n), np.zeros(n), np.zeros(n)
         self.d_speed, self.d_w = np.zeros(n), np.zeros((2, n))  # this step's force's change
         self.tgt = np.zeros(n, dtype=bool)
+        self.aimed, self.settle_span = np.zeros(n), P.senses.steer_lead + dt  # T1
+        self.cap2 = np.empty((2, n))
         # The force's angles (theta, phi): made as offsets from 90 deg, then shifted
         # (direction); their cosines and sines each in a buffer of their own.
         self.OFF, self.trig, self.sines = np.empty((2, n)), np.empty((2, n)), np.empty((2, n))
@@ -202,6 +204,7 @@ class Actuator:
         maximum(err, self.neg_steer2, out=err)
         minimum(err, self.steer2, out=err)
         mul(err, share, out=err)
+        self.aimed += share
         add(self.off_phi, self.err_yaw, out=self.off_phi)
         sub(self.off_theta, self.err_pitch, out=self.off_theta)
 
@@ -210,6 +213,7 @@ class Actuator:
         R(a_theta), R(a_phi), aiming at the target, then the drift of free swimming."""
         OFF, tgt = self.OFF, self.tgt
         off_theta = self.off_theta
+        self.aimed[:] = 0.0
         multiply(self.posture_bias, s.pitch, out=off_theta)
         off_theta += s.r_theta
         copyto(self.off_phi, s.r_phi)
@@ -264,6 +268,7 @@ class Actuator:
         # eq. 7: paper z, thrust along the body axis (eqs. 8, 10).
         multiply(t2, self.sin_phi, out=self.d_speed)  # |F| sin theta sin phi
         self.d_speed *= self.g_speed
+        self.settle()
         s.speed += self.d_speed
         s.w += self.d_w
 
@@ -279,8 +284,29 @@ class Actuator:
         self.dw_yaw[:] = sin_theta_f * self.cos_phi * self.g_yaw  # eqs. 5, 9, 11
         g_speed = np.where(self.pulse_time > 0, env * self.gain_v, self.g_speed)
         self.d_speed[:] = self.sin_theta * f_now * self.sin_phi * g_speed  # eqs. 7, 8, 10
+        self.settle()
         s.speed += self.d_speed
         s.w += self.d_w
+
+    def settle(self) -> None:
+        """T1: no step's torque carries a turn rate past the rate at which the aim
+        settles. The aim's angles (theta and phi off 90 degrees, ``aim``) fall by the
+        summed aim share S times (steer lead + dt) per unit of turn rate, so the rate
+        that zeroes them is |dw| = |angle| / (S (lead + dt)); each of this step's
+        changes (yaw from phi, pitch from theta) is held within it. Fish that aimed at
+        nothing (S = 0) keep theirs: their drift has no settled rate. Without it a
+        strong thrust swings the head from side to side every step (Euler overshoot)."""
+        aimed = self.aimed
+        if not count_nonzero(aimed):
+            return
+        cap = self.cap2
+        subtract(self.OFF, self.half_pi2, out=cap)
+        absolute(cap, out=cap)
+        divide(cap, aimed * self.settle_span, out=cap, where=aimed > 0)
+        cap[:, aimed <= 0] = np.inf
+        cap_theta, cap_phi = cap
+        np.clip(self.dw_yaw, -cap_phi, cap_phi, out=self.dw_yaw)
+        np.clip(self.dw_pitch, -cap_theta, cap_theta, out=self.dw_pitch)
 
     def drag(self, s: School) -> None:
         """Glide, cruise and brake: D = C_D rho u^2 S / 2 (eqs. 12-16) on speed and turn

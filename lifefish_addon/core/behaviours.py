@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .collision import closing_share
 from .neighbours import close_pairs
 from .traits import Traits
 
@@ -119,8 +120,11 @@ def _away(pos, fwd, P, cos_half_fov, see_all, near_close) -> np.ndarray:
                      for k in range(3)], axis=1)
 
 
-def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Push apart every pair closer than the larger of their minimum distances.
+def separate(pos: np.ndarray, min_dist: np.ndarray, vel: np.ndarray | None = None
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """Push apart every pair closer than the larger of their minimum distances: half
+    the deficit each, or with ``vel`` (n, 3) shared by who closed the gap (C6b, as the
+    bodies' push: the fish that swam in is pushed back).
 
     Returns the new positions and, per fish, whether it was pushed.
     """
@@ -140,9 +144,11 @@ def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndar
     # Coincident fish: separate along a fixed axis so the result stays deterministic.
     dirs = np.where((d > 1e-12)[:, None], rel / np.maximum(d, 1e-12)[:, None],
                     np.sign(i - j)[:, None] * np.array([0.0, 0.0, 1.0]))
-    # Half the deficit each, scaled down by the number of overlaps so pushes don't pile up.
+    # Each fish's share of the deficit, scaled down by its number of overlaps so that
+    # pushes don't pile up.
+    share = 0.5 if vel is None else closing_share(vel, i, j, dirs)
     k = np.bincount(i, minlength=n)
-    push = np.stack([np.bincount(i, weights=0.5 * deficit * dirs[:, c], minlength=n)
+    push = np.stack([np.bincount(i, weights=share * deficit * dirs[:, c], minlength=n)
                      for c in range(3)], axis=1) / np.sqrt(np.maximum(k, 1))[:, None]
     return pos + push, k > 0
 

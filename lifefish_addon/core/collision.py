@@ -228,8 +228,8 @@ def _maybe_ahead(pos: np.ndarray, fwd: np.ndarray, i: np.ndarray, j: np.ndarray,
 def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.ndarray,
             iterations: int = 8, pairs: tuple[np.ndarray, np.ndarray] | None = None,
             inside: Callable[[np.ndarray], np.ndarray] | None = None,
-            vel: np.ndarray | None = None, skin: float = SKIN
-            ) -> tuple[np.ndarray, np.ndarray]:
+            vel: np.ndarray | None = None, skin: float = SKIN,
+            movers: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Push intersecting bodies apart (C6): new positions (n, 3), overlaps per fish (n,).
 
     The count is each fish's number of intersecting bodies before the push (the uses
@@ -247,33 +247,43 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
     if n < 2 or not np.any(thickness > 0):
         return pos, hits
     h, r = _half_axes(fwd, length, thickness)
-    reach2 = None if pairs is None else (0.5 * (length[pairs[0]] + length[pairs[1]])) ** 2
+    reach2 = None if pairs is None else _reach(length, r, skin, *pairs) ** 2
     for it in range(iterations):
         i, j = pair_list(pos, 0.0, length) if pairs is None else pairs
         rel = pos[i] - pos[j]
-        near = _dot(rel, rel) < ((0.5 * (length[i] + length[j])) ** 2 if reach2 is None
+        near = _dot(rel, rel) < (_reach(length, r, skin, i, j) ** 2 if reach2 is None
                                  else reach2)
         if not near.any():
             break
         i, j = i[near], j[near]
         a, b = pos - h, pos + h  # the capsules (C1)
-        may = _may_touch(rel[near], fwd, 0.5 * length - r, r, i, j)
+        may = _may_touch(rel[near], fwd, 0.5 * length - r, (1.0 + skin) * r, i, j)
         if not may.any():
             break
         i, j = i[may], j[may]
         g, ci, cj = gaps(a, b, r, i, j)
-        hit = g < 0.0
+        deficit = skin * (r[i] + r[j]) - g
+        hit = deficit > 0.0
         if not hit.any():
             break
-        i, j, e = i[hit], j[hit], ci[hit] - cj[hit]
-        deficit = skin * (r[i] + r[j]) - g[hit]
+        i, j, e, deficit = i[hit], j[hit], ci[hit] - cj[hit], deficit[hit]
         if it == 0:
             hits = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
-        share = 0.5 if vel is None else closing_share(vel, i, j, e)
+        if movers is not None:  # the fish that moved take the push, half each if both
+            share = np.where(movers[i] == movers[j], 0.5, movers[i].astype(float))
+        else:
+            share = 0.5 if vel is None else closing_share(vel, i, j, e)
         pos = pos + _pushes(i, j, deficit, e, fwd, length, n, share)
         if inside is not None:
             pos = inside(pos)
     return pos, hits
+
+
+def _reach(length: np.ndarray, r: np.ndarray, skin: float, i: np.ndarray, j: np.ndarray
+           ) -> np.ndarray:
+    """The centre distance (m,) beyond which bodies i, j are farther apart than the skin:
+    half their lengths summed (tip to tip, end on) plus the skin gap."""
+    return 0.5 * (length[i] + length[j]) + skin * (r[i] + r[j])
 
 
 def _may_touch(rel: np.ndarray, fwd: np.ndarray, half_axis: np.ndarray, r: np.ndarray,

@@ -67,57 +67,99 @@ class Constraints:
         else:
             np.dot(self.RT, s.pos - self.c3, out=s.local)
 
-    def apply(self, s: School) -> None:
-        """Separate, push out of obstacles, keep inside the tank (within the margin)."""
-        pos, pushed = s.pos, None
+    def place(self, s: School) -> None:
+        """The start: fish placed closer than the constraints allow are pushed apart
+        (inside the tank) before the first frame is taken; no use is counted and no
+        fish turns (C7), so the first step does not jump."""
+        counts = [c.copy() for c in (s.separated, s.contained, s.collided)]
+        self.apply(s, turn=False)
+        s.separated[:], s.contained[:], s.collided[:] = counts
+
+    def apply(self, s: School, turn: bool = True) -> None:
+        """Separate, push out of obstacles, keep inside the tank (within the margin);
+        then, with ``turn``, C7 turns the pushed fish."""
+        pos, pushed = s.pos, np.zeros(s.n, dtype=bool)
         if self.slipping:
             copyto(self.start, pos)
         if self.separating:
-            moved, pushed = separate(pos.T, self.min_sep)
+            vel = (s.speed * s.fwd).T if self.slipping else None
+            moved, by_school = separate(pos.T, self.min_sep, vel)
             pos[:] = moved.T
-            s.separated += pushed
+            s.separated += by_school
+            pushed |= by_school
         if self.obstacles is not None:
             od, on = self.obstacles.sample(pos.T)
             inside = od < self.gap
             if inside.any():
                 s.contained += inside
                 pos += (maximum(self.gap - od, 0.0) * inside) * on.T
+                pushed |= inside
         self.to_local(s)
-        if self.round:
-            self._hold_round(s)
-        else:
-            self._hold_box(s)
+        pushed |= self._hold_round(s) if self.round else self._hold_box(s)
         hit = self.resolve_bodies(s) if self.bodies else None
-        by_fish = hit if pushed is None else pushed if hit is None else hit | pushed
-        follow = self.slipping and by_fish is not None and bool(by_fish.any())
+        if hit is not None:
+            pushed |= hit
+        follow = turn and self.slipping and bool(pushed.any())
         for _ in range(FOLLOW_PASSES if follow else 0):  # C7, for the fish pushed
-            turned = self._follow(s, by_fish)
+            turned = self._follow(s, pushed)
             if not (turned.any() and self.bodies):
                 break
-            again = self.resolve_bodies(s, first=False)  # the turned bodies anew
+            again = self.resolve_bodies(s, first=False, turned=turned)  # the turned anew
             hit |= again
-            by_fish = by_fish | again
+            pushed |= again
         if hit is not None:
             s.collided += hit
 
-    def _follow(self, s: School, by_fish: np.ndarray) -> np.ndarray:
-        """C7: each fish another fish pushed (``by_fish``: a body or the minimum
-        distance) more than the slip limit off its axis turns toward its realised motion
-        (the swim plus all the pushes); which did. The glass and the rocks alone turn
-        no fish: one that noses along them keeps its heading."""
+    def _follow(self, s: School, pushed: np.ndarray) -> np.ndarray:
+        """C7: each fish a constraint pushed (``pushed``: a body, the minimum distance,
+        a rock or the glass) more than the slip limit off its axis turns toward its
+        realised motion (the swim plus all the pushes); which did. A fish nosing at the
+        glass or a rock barely moves (under ``slip.SLIP_SPEED``) and keeps its aim."""
         motion = s.pos - self.start
         motion += (s.speed * self.dt) * s.fwd
-        fwd, turned = slip.follow(s.fwd, motion, np.where(by_fish, self.least, np.inf),
-                                  self.cos_slip, self.turn_cap)
+        fwd, turned = slip.follow(s.fwd, slip.reachable(motion, self.max_pitch),
+                                  np.where(pushed, self.least, np.inf), self.cos_slip,
+                                  self.turn_cap)
         if not turned.any():
             return turned
-        s.yaw[turned], s.pitch[turned] = slip.angles(fwd[:, turned], s.yaw[turned],
-                                                     self.max_pitch[turned])
+        yaw, pitch = slip.angles(fwd, s.yaw, self.max_pitch)
+        slip.stop_opposed(s.w_yaw, yaw - s.yaw, turned)
+        slip.stop_opposed(s.w_pitch, pitch - s.pitch, turned)
+        if self.bodies:
+            fwd = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw),
+                            np.sin(pitch)])
+            turned = self._clear(s, fwd, turned)
+        s.yaw[turned], s.pitch[turned] = yaw[turned], pitch[turned]
         Body.attitude(s)
         return turned
 
-    def _hold_box(self, s: School) -> None:
-        """Each fish outside the box (within its margin) clamped back, counted."""
+    def _clear(self, s: School, fwd: np.ndarray, turned: np.ndarray) -> np.ndarray:
+        """C7's turns that keep clear: a fish whose turned body (axes ``fwd`` (3, n))
+        would come nearer another than the skin, and nearer than before, keeps its
+        heading (a turn never pushes a neighbour); which fish still turn."""
+        if self.pairs is None:
+            return turned
+        i, j = self.pairs
+        near = turned[i] | turned[j]
+        if not near.any():
+            return turned
+        i, j = i[near], j[near]
+        p = s.pos.T
+        g_now = collision.gaps(*collision.capsules(p, s.fwd.T, self.length, self.thickness),
+                               i, j)[0]
+        a, b, r = collision.capsules(p, fwd.T, self.length, self.thickness)
+        g_new = collision.gaps(a, b, r, i, j)[0]
+        bad = (g_new < slip.SKIN * (r[i] + r[j])) & (g_new < g_now)
+        if not bad.any():
+            return turned
+        keep = turned.copy()
+        keep[i[bad]] = False
+        keep[j[bad]] = False
+        return keep
+
+    def _hold_box(self, s: School) -> np.ndarray | bool:
+        """Each fish outside the box (within its margin) clamped back, counted; which
+        were (False: none)."""
         pos, local = s.pos, s.local
         absolute(local, out=self.tmp3)
         greater(self.tmp3, self.lim3, out=self.out3)
@@ -128,20 +170,23 @@ class Constraints:
             minimum(local, self.lim3, out=local)
             copyto(pos, local + self.c3 if self.aligned else self.R @ local + self.c3,
                       where=outside)
+            return outside
+        return False
 
-    def _hold_round(self, s: School) -> None:
+    def _hold_round(self, s: School) -> np.ndarray | bool:
         """Each fish outside the cylinder (within its margin) pulled back radially and
-        in height, counted."""
+        in height, counted; which were (False: none)."""
         local = s.local
         r = np.hypot(local[0], local[1])
         outside = (r > self.r_lim) | (np.abs(local[2]) > self.z_lim)
         if not outside.any():
-            return
+            return False
         s.contained += outside
         local[:2] *= np.where(r > self.r_lim, self.r_lim / np.maximum(r, 1e-300), 1.0)
         np.clip(local[2], -self.z_lim, self.z_lim, out=local[2])
         copyto(s.pos, local + self.c3 if self.aligned else self.R @ local + self.c3,
                where=outside)
+        return outside
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
         """Positions (n, 3) clamped into the tank within each fish's margin."""
@@ -151,7 +196,8 @@ class Constraints:
             return np.clip(p - self.centre, -self.lim, self.lim) + self.centre
         return np.clip((p - self.centre) @ self.R, -self.lim, self.lim) @ self.RT + self.centre
 
-    def resolve_bodies(self, s: School, first: bool = True) -> np.ndarray:
+    def resolve_bodies(self, s: School, first: bool = True,
+                       turned: np.ndarray | None = None) -> np.ndarray:
         """C6: push intersecting bodies apart (inside the tank); which fish were. With
         C7 on, the skin is ``slip.SKIN`` and the ``first`` resolution of a step shares
         each push by who closed the gap (C6b); the later ones, after turns, halve it."""
@@ -164,7 +210,8 @@ class Constraints:
         vel = (s.speed * s.fwd).T if self.slipping and first else None
         moved, hits = collision.resolve(p, s.fwd.T, self.length, self.thickness,
                                         pairs=self.pairs, inside=self._inside, vel=vel,
-                                        skin=slip.SKIN if self.slipping else collision.SKIN)
+                                        skin=slip.SKIN if self.slipping else collision.SKIN,
+                                        movers=turned)
         if moved is not p:
             s.pos[:] = moved.T
             self.to_local(s)

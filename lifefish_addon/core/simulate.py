@@ -115,6 +115,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
 
     body.attitude(s)
     constraints.to_local(s)
+    constraints.place(s)
     # The layers' step methods, looked up once (the loop runs them ~10^4-10^5 times).
     touch, thrust, drag, limit = senses.food_contact, actuator.thrust, actuator.drag, \
         actuator.limit

@@ -66,6 +66,20 @@ def follow(fwd: np.ndarray, motion: np.ndarray, least: np.ndarray, cos_max: np.n
     return out, turned
 
 
+def reachable(motion: np.ndarray, max_pitch: np.ndarray) -> np.ndarray:
+    """Displacements (3, n) with their climb held within +-``max_pitch`` of level: the
+    nearest direction a fish can point its body along (straight up or down: none)."""
+    rise = np.tan(max_pitch) * np.hypot(motion[0], motion[1])
+    return np.stack([motion[0], motion[1], np.clip(motion[2], -rise, rise)])
+
+
+def stop_opposed(rate: np.ndarray, turn: np.ndarray, turned: np.ndarray) -> None:
+    """A pushed fish's turn rate (n,), in place, set to 0 where C7 turns it (``turn``,
+    radians, for the fish ``turned``) the other way: the push stops a turn into what
+    pushed it, so the fish does not turn back into it at the next step."""
+    rate[turned & (rate * turn < 0.0)] = 0.0
+
+
 def angles(fwd: np.ndarray, yaw: np.ndarray, max_pitch: np.ndarray
            ) -> tuple[np.ndarray, np.ndarray]:
     """Yaw (continuous with ``yaw``, unwrapped) and pitch (within +-``max_pitch``) of

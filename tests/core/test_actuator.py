@@ -155,3 +155,39 @@ def test_property_valid_params_stay_physical(force, a_phi, a_theta, radius, max_
     assert np.all(res.angular_speed <= max_w + 1e-9)
     assert np.allclose(np.linalg.norm(res.quaternion, axis=2), 1.0)
     assert np.all(np.abs(TANK.to_local(res.position)) <= TANK.size / 2)
+
+
+def _aim_left(settle=True, steps=60, force=0.4):
+    """One level fish aiming at a target 60 degrees to its left under a force strong
+    enough that one Euler step of eq. 9 would carry its turn past the aim; its turn
+    rates step by step and its final heading (degrees)."""
+    act, s, _ = _acting(ACCELERATE, n=1, accelerate=dict(force=force),
+                        actuator=dict(max_angular_speed=20.0))
+    if not settle:
+        act.settle = lambda: None
+    s.mode[:] = True
+    s.target_dir[:] = np.array([[math.cos(60 * DEG)], [math.sin(60 * DEG)], [0.0]])
+    rates = []
+    for _ in range(steps):
+        act.thrust(s)
+        act.limit(s)
+        s.yaw += s.w_yaw * DT
+        s.cos_yaw[:], s.sin_yaw[:] = np.cos(s.yaw), np.sin(s.yaw)
+        rates.append(float(s.w_yaw[0]))
+    return np.array(rates), math.degrees(float(s.yaw[0]))
+
+
+def test_a_strong_turn_settles_on_its_aim_without_swinging_back_and_forth():
+    """T1: the turn rate rises toward the rate that closes the aim in the steer lead
+    and never swings to the other side; the heading arrives at 60 degrees (within 3)."""
+    rates, heading = _aim_left()
+    assert rates.min() >= 0.0
+    assert abs(heading - 60.0) < 3.0
+
+
+def test_without_the_settle_the_same_turn_swings_every_step():
+    """The power of the test above: the plain Euler step of the same fish reverses its
+    turn rate again and again (the head swings side to side, 15 degrees a step)."""
+    rates, _ = _aim_left(settle=False)
+    flips = np.count_nonzero(np.sign(rates[1:]) * np.sign(rates[:-1]) < 0)
+    assert flips >= 10
