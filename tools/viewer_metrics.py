@@ -38,7 +38,7 @@ def body_contacts(data, thickness: float = 0.25, axis_bl: float = 0.2) -> dict:
     bare = np.zeros(len(length))
     hit, close = np.zeros(len(pos), bool), np.zeros(len(pos), bool)
     for t in range(len(pos)):
-        i, j = close_pairs(pos[t], float(length.max()) * (1.0 + axis_bl))
+        i, j = close_pairs(pos[t].T, float(length.max()) * (1.0 + axis_bl))
         i, j = i[i < j], j[i < j]
         a, b, r = collision.capsules(pos[t], fwd[t], length, th)
         hit[t] = np.any(collision.gaps(a, b, r, i, j)[0] < 0)

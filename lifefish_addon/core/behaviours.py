@@ -108,7 +108,7 @@ def social_topological(pos: np.ndarray, fwd: np.ndarray, P: Traits, cos_half_fov
 def _away(pos, fwd, P, cos_half_fov, see_all, near_close) -> np.ndarray:
     """-sum_j (p_j - p_i) / d_ij^2 over the seen neighbours closer than ``near_close``."""
     n = len(pos)
-    i, j = close_pairs(pos, float(near_close.max()))
+    i, j = close_pairs(pos.T, float(near_close.max()))
     rel = pos[j] - pos[i]
     d = np.sqrt(np.maximum(np.einsum("ij,ij->i", rel, rel), 1e-24))
     ok = (d < near_close[i]) & (d < P.schooling.neighbour_range[i]) & (
@@ -126,7 +126,7 @@ def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndar
     """
     n = len(pos)
     if n > SEPARATE_GRID_ABOVE:
-        i, j = close_pairs(pos, float(min_dist.max()))
+        i, j = close_pairs(pos.T, float(min_dist.max()))
     else:
         i, j = (a.ravel() for a in np.nonzero(~np.eye(n, dtype=bool)))
     rel = pos[i] - pos[j]  # p_i - p_j

@@ -134,7 +134,7 @@ def near_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     (``neighbours.close_pairs``), all pairs for small ones (the same set)."""
     n = len(pos)
     if n > GRID_ABOVE:
-        return close_pairs(pos, radius)
+        return close_pairs(pos.T, radius)
     rel = pos[None, :, :] - pos[:, None, :]
     d2 = np.einsum("ijk,ijk->ij", rel, rel)
     np.fill_diagonal(d2, np.inf)

@@ -1,5 +1,8 @@
 """Close pairs in a big school on a uniform grid (cell lists), vectorised: no Python
-loop over fish or cells, and time proportional to the school, not its square."""
+loop over fish or cells, and time proportional to the school, not its square.
+
+Arrays are (3, n) columns, one per fish (the simulation's layout: x, y, z rows); the
+answers are index pairs (m,) and, per fish, (n, k) tables of neighbour indices."""
 
 from __future__ import annotations
 
@@ -13,23 +16,23 @@ _OFFSETS = np.concatenate([np.zeros((1, 3), np.int64), _HALF])
 
 
 def close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
-    """Every ordered pair (i, j), i != j, with |pos[j] - pos[i]| < radius.
+    """Every ordered pair (i, j), i != j, with |pos[:, j] - pos[:, i]| < radius.
 
     Cells of side ``radius``: a pair that close lies in the same or an adjacent cell, so
     only the cells around each point are searched (13 neighbours and its own; the
     mirror pairs are added at the end).
     """
-    n = len(pos)
+    n = pos.shape[1]
     if n < 2 or not radius > 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    cell = np.floor((pos - pos.min(axis=0)) / radius).astype(np.int64)
-    dims = cell.max(axis=0) + 1
-    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    cell = np.floor((pos - pos.min(axis=1, keepdims=True)) / radius).astype(np.int64)
+    dims = cell.max(axis=1) + 1
+    key = (cell[0] * dims[1] + cell[1]) * dims[2] + cell[2]
     order = np.argsort(key, kind="stable")
     occupied, first_of, size = np.unique(key[order], return_index=True, return_counts=True)
-    near = cell[None, :, :] + _OFFSETS[:, None, :]  # (14, n, 3)
-    valid = np.all((near >= 0) & (near < dims), axis=2)
-    near_key = (near[..., 0] * dims[1] + near[..., 1]) * dims[2] + near[..., 2]
+    near = cell[:, None, :] + _OFFSETS.T[:, :, None]  # (3, 14, n)
+    valid = np.all((near >= 0) & (near < dims[:, None, None]), axis=0)
+    near_key = (near[0] * dims[1] + near[1]) * dims[2] + near[2]
     slot = np.minimum(np.searchsorted(occupied, near_key), len(occupied) - 1)
     found = valid & (occupied[slot] == near_key)
     count = np.where(found, size[slot], 0).ravel()
@@ -38,7 +41,7 @@ def close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]
     i = np.repeat(np.tile(np.arange(n), len(_OFFSETS)), count)
     j = order[np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)]
     same_cell = np.arange(total) < int(count[:n].sum())  # offset (0, 0, 0) comes first
-    keep = (i != j) & ((((pos[j] - pos[i]) ** 2).sum(axis=1)) < radius * radius)
+    keep = (i != j) & ((((pos[:, j] - pos[:, i]) ** 2).sum(axis=0)) < radius * radius)
     i, j, same_cell = i[keep], j[keep], same_cell[keep]
     other = ~same_cell  # pairs across cells were found one way round: add the mirror
     return np.concatenate([i, j[other]]), np.concatenate([j, i[other]])
@@ -67,20 +70,21 @@ def _grid(pos: np.ndarray, h: float, per_cell: float) -> dict:
     in that order, one row per axis, and ``order`` (n + 1,) the fish, with a sentinel
     slot n at infinity (index -1) that pads candidate lists.
     """
-    lo = pos.min(axis=0)
+    lo = pos.min(axis=1, keepdims=True)
+    n = pos.shape[1]
     for _ in range(4):
         cell = np.floor((pos - lo) / h).astype(np.int64)
-        dims = cell.max(axis=0) + 1
-        key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+        dims = cell.max(axis=1) + 1
+        key = (cell[0] * dims[1] + cell[1]) * dims[2] + cell[2]
         order = np.argsort(key, kind="stable")
         occupied, first, size = np.unique(key[order], return_index=True,
                                           return_counts=True)
-        seen = float((size * size).sum()) / len(pos)  # mean count of a fish's own cell
+        seen = float((size * size).sum()) / n  # mean count of a fish's own cell
         if seen <= REFINE * per_cell:
             break
         h *= (per_cell / seen) ** (1.0 / 3.0)
-    xyz = np.full((3, len(pos) + 1), np.inf)
-    xyz[:, :-1] = pos[order].T
+    xyz = np.full((3, n + 1), np.inf)
+    xyz[:, :-1] = pos[:, order]
     return {"h": h, "cell": cell, "dims": dims, "key": key, "occupied": occupied,
             "first": first, "size": size, "xyz": xyz, "order": np.append(order, -1),
             "inner": (pos - lo) / h - cell}
@@ -143,7 +147,7 @@ def _smallest(d2: np.ndarray, j: np.ndarray, k: int) -> tuple[np.ndarray, np.nda
 
 def k_nearest(pos: np.ndarray, k: int, max_range: float = np.inf
               ) -> tuple[np.ndarray, np.ndarray]:
-    """The k nearest other fish of each fish (n, 3): indices (n, k) and distances (n, k).
+    """The k nearest other fish of each fish (3, n): indices (n, k) and distances (n, k).
 
     Ordered by distance, ties by index; -1 and inf pad the rows of fish with fewer
     than k others closer than ``max_range``. Cells hold about (k + 1) / 2 fish (where
@@ -153,12 +157,12 @@ def k_nearest(pos: np.ndarray, k: int, max_range: float = np.inf
     until the cube reaches ``max_range`` or covers the school; every level selects
     among the candidates with argpartition.
     """
-    n = len(pos)
+    n = pos.shape[1]
     idx, dist = np.full((n, k), -1, dtype=np.int64), np.full((n, k), np.inf)
     kk = min(k, n - 1)
     if kk <= 0 or not max_range > 0:
         return idx, dist
-    extent = pos.max(axis=0) - pos.min(axis=0)
+    extent = pos.max(axis=1) - pos.min(axis=1)
     floor = max(float(extent.max()), 1e-9) * 1e-3
     volume = float(np.prod(np.maximum(extent, floor)))
     per_cell = OCCUPANCY * (kk + 1)
@@ -170,7 +174,7 @@ def k_nearest(pos: np.ndarray, k: int, max_range: float = np.inf
         h = g["h"]
         offsets = _cube(1, g["dims"])
         last = h >= max_range or int(g["dims"].max()) <= 2
-        wall = np.minimum(g["inner"], 1.0 - g["inner"]).min(axis=1) * h  # to a cell face
+        wall = np.minimum(g["inner"], 1.0 - g["inner"]).min(axis=0) * h  # to a cell face
         per = max(1, _PAD_LIMIT // (len(offsets) * max(1, int(g["size"].max()))))
         left = []
         for a in range(0, len(todo), per):
@@ -208,7 +212,7 @@ def _ring(pos: np.ndarray, g: dict, rows: np.ndarray, offsets: np.ndarray, k: in
         d2 = np.zeros(lists.shape)
         for a in range(3):
             rel = g["xyz"][a][lists]
-            rel -= pos[rows[sel], a][:, None]
+            rel -= pos[a, rows[sel]][:, None]
             rel *= rel
             d2 += rel
         j = g["order"][lists]

@@ -287,7 +287,7 @@ class Senses:
             return social_direction(pos, fwd, P, self.cos_half_fov, self.see_all)
         if self.picked is None or step >= self.next_pick:
             self.next_pick = step + self.repick_steps
-            self.picked, _ = k_nearest(pos, self.k,
+            self.picked, _ = k_nearest(s.pos, self.k,
                                        max_range=float(P.schooling.neighbour_range.max()))
             self.picked[np.arange(self.k)[None, :] >= P.schooling.topological_k[:, None]] = -1
         out = social_topological(pos, fwd, P, self.cos_half_fov, self.see_all, self.picked)

@@ -44,7 +44,7 @@ def test_topological_rule_with_every_fish_picked_is_the_metric_rule():
     n = len(pos)
     cos_fov = np.cos(P.senses.fov / 2.0)  # radians in the run context
     see_all = P.senses.fov >= np.radians(360.0)
-    picked, _ = k_nearest(pos, n - 1)
+    picked, _ = k_nearest(pos.T, n - 1)
     assert (picked >= 0).all()
     metric = social_direction(pos, fwd, P, cos_fov, see_all)
     topo = social_topological(pos, fwd, P, cos_fov, see_all, picked)
@@ -55,7 +55,7 @@ def test_topological_rule_with_every_fish_picked_is_the_metric_rule():
 def test_topological_rule_heeds_only_the_k_nearest():
     pos, fwd, P = school()
     cos_fov, see_all = np.full(len(pos), -1.0), np.ones(len(pos), bool)
-    picked, _ = k_nearest(pos, 3)
+    picked, _ = k_nearest(pos.T, 3)
     far = picked.copy()
     far[:, 2] = -1  # forget the third nearest: the result must change
     a = social_topological(pos, fwd, P, cos_fov, see_all, picked)

@@ -215,7 +215,7 @@ def test_small_schools_find_the_same_pairs_without_the_grid():
     for n in (2, 30, C.GRID_ABOVE):
         pos, *_ = school(n, 0.2, n)
         i, j = C.near_pairs(pos, 0.08)
-        gi, gj = close_pairs(pos, 0.08)
+        gi, gj = close_pairs(pos.T, 0.08)
         assert set(zip(i.tolist(), j.tolist())) == set(zip(gi.tolist(), gj.tolist()))
 
 

@@ -19,7 +19,7 @@ def test_close_pairs_are_exactly_the_pairs_in_range(n, radius):
     p = rng.uniform(0, 1, (n, 3))
     p[n // 2:] = p[:n - n // 2] * 0.1  # a dense cluster as well
     p[-1] = p[0]  # and two fish at the same point
-    i, j = close_pairs(p, radius)
+    i, j = close_pairs(p.T, radius)
     assert len(i) == len(set(zip(i.tolist(), j.tolist())))  # no pair twice
     assert set(zip(i.tolist(), j.tolist())) == brute_pairs(p, radius)
 
@@ -59,7 +59,7 @@ def _schools():
 @pytest.mark.parametrize("k", [1, 7, 20])
 def test_k_nearest_matches_brute_force_including_ties(name, k):
     p = _schools()[name]
-    idx, dist = k_nearest(p, k)
+    idx, dist = k_nearest(p.T, k)
     ref_idx, ref_dist = brute_knn(p, k)
     np.testing.assert_array_equal(idx, ref_idx)
     np.testing.assert_array_equal(dist, ref_dist)
@@ -69,23 +69,23 @@ def test_k_nearest_matches_brute_force_including_ties(name, k):
 def test_k_nearest_pads_small_schools_and_respects_the_range():
     for n in (1, 2, 5):
         p = np.random.default_rng(n).uniform(0, 1, (n, 3))
-        idx, dist = k_nearest(p, 7)
+        idx, dist = k_nearest(p.T, 7)
         assert np.all(idx[:, n - 1:] == -1) and np.all(np.isinf(dist[:, n - 1:]))
         assert np.all(idx[:, :n - 1] >= 0)
     p = _schools()["cluster"]
-    idx, dist = k_nearest(p, 7, max_range=0.03)
+    idx, dist = k_nearest(p.T, 7, max_range=0.03)
     ref_idx, ref_dist = brute_knn(p, 7, max_range=0.03)
     np.testing.assert_array_equal(idx, ref_idx)
     np.testing.assert_array_equal(dist, ref_dist)
     assert (idx == -1).any() and (idx >= 0).any()
-    assert np.all(k_nearest(p, 0)[0].shape == (500, 0))
+    assert np.all(k_nearest(p.T, 0)[0].shape == (500, 0))
 
 
 def test_k_nearest_is_deterministic_and_follows_fish_order():
     p = _schools()["duplicates"]
-    a = k_nearest(p, 7)
-    b = k_nearest(p.copy(), 7)
+    a = k_nearest(p.T, 7)
+    b = k_nearest(p.T.copy(), 7)
     np.testing.assert_array_equal(a[0], b[0])
     perm = np.random.default_rng(3).permutation(len(p))
-    idx, dist = k_nearest(p[perm], 7)
+    idx, dist = k_nearest(p[perm].T, 7)
     np.testing.assert_array_equal(dist, a[1][perm])
