@@ -38,11 +38,12 @@ def body_contacts(data, thickness: float = 0.25, axis_bl: float = 0.2) -> dict:
     bare = np.zeros(len(length))
     hit, close = np.zeros(len(pos), bool), np.zeros(len(pos), bool)
     for t in range(len(pos)):
-        i, j = close_pairs(pos[t].T, float(length.max()) * (1.0 + axis_bl))
+        p, f = pos[t].T, fwd[t].T  # a frame's (N, 3) rows as the core's (3, n) columns
+        i, j = close_pairs(p, float(length.max()) * (1.0 + axis_bl))
         i, j = i[i < j], j[i < j]
-        a, b, r = collision.capsules(pos[t], fwd[t], length, th)
+        a, b, r = collision.capsules(p, f, length, th)
         hit[t] = np.any(collision.gaps(a, b, r, i, j)[0] < 0)
-        a, b, r = collision.capsules(pos[t], fwd[t], length, bare)
+        a, b, r = collision.capsules(p, f, length, bare)
         axis = collision.gaps(a, b, r, i, j)[0]
         close[t] = np.any(axis < axis_bl * 0.5 * (length[i] + length[j]))
     return {"intersecting_frames": float(hit.mean()), "axes_close_frames": float(close.mean())}

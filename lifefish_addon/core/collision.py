@@ -1,9 +1,9 @@
 """Beyond the paper: fish bodies as capsules that others steer around and never enter.
 
-Arrays are (n, 3) rows of the whole school (``pos.T`` of the simulation's (3, n) rows
-is fine) and per-fish (n,) values; pairs come from the grid (``neighbours.close_pairs``;
-all pairs below 65 fish, where that is cheaper), so the cost grows with the school, not
-its square. The equations:
+Arrays are (3, n) columns of the whole school, one per fish (the simulation's layout,
+as ``state.School`` holds them; (3, m) per pair), and per-fish (n,) values; pairs come
+from the grid (``neighbours.close_pairs``; all pairs below 65 fish, where that is
+cheaper), so the cost grows with the school, not its square. The equations:
 
 - C1, the body: a capsule around the axis segment a..b, a, b = p -+ h f, radius
   r = tau L / 2 (tau the thickness in body lengths), h = L / 2 - r: tip to tip it is
@@ -57,19 +57,20 @@ GRID_ABOVE = 64  # smaller schools find candidate pairs from all pairs, not the 
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    """Rows of v (m, 3) at length 1 (zero rows stay zero)."""
-    return v / np.maximum(np.sqrt(_einsum("ij,ij->i", v, v)), _EPS)[:, None]
+    """Columns of v (3, m) at length 1 (zero columns stay zero)."""
+    return v / np.maximum(np.sqrt(_einsum("ij,ij->j", v, v)), _EPS)
 
 
 def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return _einsum("ij,ij->i", u, v)
+    """Column by column dot products (m,) of u and v (3, m)."""
+    return _einsum("ij,ij->j", u, v)
 
 
 def capsules(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Tail end a (n, 3), head end b (n, 3) of each body axis and its radius r (n,) (C1).
+    """Tail end a (3, n), head end b (3, n) of each body axis and its radius r (n,) (C1).
 
-    ``fwd`` are unit forward axes (n, 3), ``thickness`` the diameter in body lengths.
+    ``fwd`` are unit forward axes (3, n), ``thickness`` the diameter in body lengths.
     """
     h, r = _half_axes(fwd, length, thickness)
     return pos - h, pos + h, r
@@ -77,14 +78,14 @@ def capsules(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np
 
 def _half_axes(fwd: np.ndarray, length: np.ndarray, thickness: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray]:
-    """The half axes h f (n, 3) and radii r (n,) of the capsules (C1)."""
+    """The half axes h f (3, n) and radii r (n,) of the capsules (C1)."""
     r = 0.5 * np.asarray(thickness, float) * length
-    return (0.5 * np.asarray(length, float) - r)[:, None] * fwd, r
+    return (0.5 * np.asarray(length, float) - r) * fwd, r
 
 
 def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndarray
                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Closest distance (m,) and points c1, c2 (m, 3) of segments p1..q1 and p2..q2.
+    """Closest distance (m,) and points c1, c2 (3, m) of segments p1..q1 and p2..q2.
 
     The closest points are p1 + s d1 and p2 + t d2 with s, t in [0, 1]: s from the
     unclamped normal equations, t from s, then each clamped to the segment and the
@@ -116,37 +117,37 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
     s = np.where(low, s_low, np.where(high, s_high, s))
     if points:
         s = np.where(pt1, 0.0, s)
-    c1 = p1 + s[:, None] * d1
-    c2 = p2 + t[:, None] * d2
+    c1 = p1 + s * d1
+    c2 = p2 + t * d2
     diff = c1 - c2
     return np.sqrt(_dot(diff, diff)), c1, c2
 
 
 def gaps(a: np.ndarray, b: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray
          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Surface gap g (m,) and closest axis points c_i, c_j (m, 3) of the pairs (C2)."""
-    d, ci, cj = segment_distance(a[i], b[i], a[j], b[j])
+    """Surface gap g (m,) and closest axis points c_i, c_j (3, m) of the pairs (C2)."""
+    d, ci, cj = segment_distance(a[:, i], b[:, i], a[:, j], b[:, j])
     return d - r[i] - r[j], ci, cj
 
 
 def near_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
     """Ordered pairs (i, j), i != j, closer than ``radius``: the grid for big schools
     (``neighbours.close_pairs``), all pairs for small ones (the same set)."""
-    n = len(pos)
+    n = pos.shape[1]
     if n > GRID_ABOVE:
-        return close_pairs(pos.T, radius)
-    rel = pos[None, :, :] - pos[:, None, :]
-    d2 = np.einsum("ijk,ijk->ij", rel, rel)
+        return close_pairs(pos, radius)
+    rel = pos[:, None, :] - pos[:, :, None]  # rel[:, i, j] = p_j - p_i
+    d2 = np.einsum("kij,kij->ij", rel, rel)
     np.fill_diagonal(d2, np.inf)
     i, j = np.nonzero(d2 < radius * radius)
     return i, j
 
 
 def _perpendicular(u: np.ndarray) -> np.ndarray:
-    """A unit vector (m, 3) perpendicular to unit rows u: horizontal where possible."""
-    side = np.cross(u, _UP)
+    """A unit vector (3, m) perpendicular to unit columns u: horizontal where possible."""
+    side = np.cross(u, _UP, axisa=0, axisc=0)
     flat = _dot(side, side) < 1e-12
-    side[flat] = np.cross(u[flat], _X)
+    side[:, flat] = np.cross(u[:, flat], _X, axisa=0, axisc=0)
     return _unit(side)
 
 
@@ -154,7 +155,7 @@ def avoidance(pos: np.ndarray, fwd: np.ndarray, speed: np.ndarray, length: np.nd
               thickness: np.ndarray, reach: np.ndarray, gain: np.ndarray,
               cos_view: np.ndarray, pairs: tuple[np.ndarray, np.ndarray] | None = None
               ) -> tuple[np.ndarray, np.ndarray]:
-    """Steering past the bodies ahead: a world heading (n, 3) and a weight (n,) (C3-C5).
+    """Steering past the bodies ahead: a world heading (3, n) and a weight (n,) (C3-C5).
 
     ``reach`` (n,) is the surface-to-surface range in metres (the caller caps it by
     the view range), ``gain`` the avoidance weight, ``cos_view`` (n,) the cosine of the
@@ -162,7 +163,7 @@ def avoidance(pos: np.ndarray, fwd: np.ndarray, speed: np.ndarray, length: np.nd
     nothing to avoid get their own forward axis and weight 0. ``pairs`` (ordered i, j)
     are the bodies each fish watches, e.g. its k nearest; None: all within reach (grid).
     """
-    n = len(pos)
+    n = pos.shape[1]
     direction, weight = np.array(fwd, dtype=float), np.zeros(n)
     live = (gain > 0) & (reach > 0) & (thickness > 0)
     if n < 2 or not live.any():
@@ -175,31 +176,30 @@ def avoidance(pos: np.ndarray, fwd: np.ndarray, speed: np.ndarray, length: np.nd
     a, b, r = capsules(pos, fwd, length, thickness)
     i, j = _maybe_ahead(pos, fwd, i, j, 0.5 * length - r, cos_view, r, reach)
     g, ci, cj = gaps(a, b, r, i, j)
-    to_j = cj - pos[i]
-    ahead = _dot(to_j, fwd[i]) > cos_view[i] * np.sqrt(_dot(to_j, to_j))
-    vel = speed[:, None] * fwd
-    rel = vel[i] - vel[j]
+    to_j = cj - pos[:, i]
+    ahead = _dot(to_j, fwd[:, i]) > cos_view[i] * np.sqrt(_dot(to_j, to_j))
+    vel = speed * fwd
+    rel = vel[:, i] - vel[:, j]
     e = ci - cj
     closing = _dot(e, rel) < 0.0
     seen = ahead & (g < reach[i]) & (closing | (g <= 0.0))
-    i, j, g, e, rel = i[seen], j[seen], g[seen], e[seen], rel[seen]
+    i, j, g, e, rel = i[seen], j[seen], g[seen], e[:, seen], rel[:, seen]
     if len(i) == 0:
         return direction, weight
     moving = _dot(rel, rel) > _EPS
-    u = np.where(moving[:, None], _unit(rel), fwd[i])
-    side = e - _dot(e, u)[:, None] * u
+    u = np.where(moving, _unit(rel), fwd[:, i])
+    side = e - _dot(e, u) * u
     dead_centre = _dot(side, side) < (1e-6 * length[i]) ** 2
     side = _unit(side)
     if dead_centre.any():
-        side[dead_centre] = _perpendicular(u[dead_centre])
+        side[:, dead_centre] = _perpendicular(u[:, dead_centre])
     w = (1.0 - np.clip(g / reach[i], 0.0, 1.0)) ** 2
-    push = np.stack([np.bincount(i, weights=w * side[:, k], minlength=n) for k in range(3)],
-                    axis=1)
+    push = np.stack([np.bincount(i, weights=w * side[k], minlength=n) for k in range(3)])
     urgent = np.zeros(n)
     np.maximum.at(urgent, i, w)
     turned = _unit(fwd + push)
     ok = _dot(turned, turned) > 0.5  # push exactly against forward: keep the heading
-    direction[ok] = turned[ok]
+    direction[:, ok] = turned[:, ok]
     weight = np.minimum(1.0, gain * urgent) * ok
     return direction, weight
 
@@ -216,12 +216,12 @@ def _maybe_ahead(pos: np.ndarray, fwd: np.ndarray, i: np.ndarray, j: np.ndarray,
     closer than reach_i + |h_i| + r_i + |h_j| + r_j. The pairs failing either are
     dropped before the (costlier) closest points.
     """
-    rel = pos[j] - pos[i]
+    rel = pos[:, j] - pos[:, i]
     c = cos_view[i]
     d = np.sqrt(_dot(rel, rel))
     bound = c * d - half_axis[j] * (1.0 + c) - 1e-12
     ball = np.abs(half_axis) + r
-    keep = (_dot(rel, fwd[i]) > bound) & (d < (reach[i] + ball[i] + ball[j]) * (1.0 + 1e-9))
+    keep = (_dot(rel, fwd[:, i]) > bound) & (d < (reach[i] + ball[i] + ball[j]) * (1.0 + 1e-9))
     return i[keep], j[keep]
 
 
@@ -230,19 +230,19 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
             inside: Callable[[np.ndarray], np.ndarray] | None = None,
             vel: np.ndarray | None = None, skin: float = SKIN
             ) -> tuple[np.ndarray, np.ndarray]:
-    """Push intersecting bodies apart (C6): new positions (n, 3), overlaps per fish (n,).
+    """Push intersecting bodies apart (C6): new positions (3, n), overlaps per fish (n,).
 
     The count is each fish's number of intersecting bodies before the push (the uses
     of the constraint); ``iterations`` passes resolve chains of overlaps. Positions
     without an overlap are returned unchanged (the same array when there is none).
     ``pairs`` (i < j), e.g. from ``pair_list``, replace the grid search while valid;
     only pairs whose centres are closer than half their lengths summed are measured.
-    ``inside`` maps positions (n, 3) back into the tank after every pass (the tank's
-    containment), so that a push never leaves a fish outside it. ``vel`` (n, 3), the
+    ``inside`` maps positions (3, n) back into the tank after every pass (the tank's
+    containment), so that a push never leaves a fish outside it. ``vel`` (3, n), the
     fish's velocities, shares each push by who closed the gap (C6b); None: half each.
     ``skin`` is the gap left, as a share of r_i + r_j.
     """
-    n = len(pos)
+    n = pos.shape[1]
     hits = np.zeros(n, dtype=np.int64)
     if n < 2 or not np.any(thickness > 0):
         return pos, hits
@@ -250,14 +250,14 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
     reach2 = None if pairs is None else (0.5 * (length[pairs[0]] + length[pairs[1]])) ** 2
     for it in range(iterations):
         i, j = pair_list(pos, 0.0, length) if pairs is None else pairs
-        rel = pos[i] - pos[j]
+        rel = pos[:, i] - pos[:, j]
         near = _dot(rel, rel) < ((0.5 * (length[i] + length[j])) ** 2 if reach2 is None
                                  else reach2)
         if not near.any():
             break
         i, j = i[near], j[near]
         a, b = pos - h, pos + h  # the capsules (C1)
-        may = _may_touch(rel[near], fwd, 0.5 * length - r, r, i, j)
+        may = _may_touch(rel[:, near], fwd, 0.5 * length - r, r, i, j)
         if not may.any():
             break
         i, j = i[may], j[may]
@@ -265,7 +265,7 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
         hit = g < 0.0
         if not hit.any():
             break
-        i, j, e = i[hit], j[hit], ci[hit] - cj[hit]
+        i, j, e = i[hit], j[hit], ci[:, hit] - cj[:, hit]
         deficit = skin * (r[i] + r[j]) - g[hit]
         if it == 0:
             hits = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
@@ -286,8 +286,8 @@ def _may_touch(rel: np.ndarray, fwd: np.ndarray, half_axis: np.ndarray, r: np.nd
     and need no closest points. Compared times |rel|, without a division.
     """
     d2 = _dot(rel, rel)
-    bound = (d2 - np.abs(half_axis[i] * _dot(fwd[i], rel))
-             - np.abs(half_axis[j] * _dot(fwd[j], rel)))
+    bound = (d2 - np.abs(half_axis[i] * _dot(fwd[:, i], rel))
+             - np.abs(half_axis[j] * _dot(fwd[:, j], rel)))
     return bound <= (1.0 + 1e-6) * (r[i] + r[j]) * np.sqrt(d2) + 1e-15
 
 
@@ -303,7 +303,7 @@ def pair_list(pos: np.ndarray, skin: float, length: np.ndarray
 
 
 def list_stale(pos: np.ndarray, built: np.ndarray, skin: float) -> bool:
-    """Whether a pair list made at positions ``built`` (n, 3) with ``skin`` is stale."""
+    """Whether a pair list made at positions ``built`` (3, n) with ``skin`` is stale."""
     moved = pos - built
     return bool(_dot(moved, moved).max(initial=0.0) > (0.5 * skin) ** 2)
 
@@ -318,16 +318,17 @@ def closing_share(vel: np.ndarray, i: np.ndarray, j: np.ndarray, e: np.ndarray
     pushing it aside; two fish that drift together share alike.
     """
     u = _unit(e)
-    ki = np.maximum(-_dot(vel[i], u), 0.0)
-    kj = np.maximum(_dot(vel[j], u), 0.0)
-    q = SHARE_FLOOR * 0.5 * (np.sqrt(_dot(vel[i], vel[i])) + np.sqrt(_dot(vel[j], vel[j])))
+    vi, vj = vel[:, i], vel[:, j]
+    ki = np.maximum(-_dot(vi, u), 0.0)
+    kj = np.maximum(_dot(vj, u), 0.0)
+    q = SHARE_FLOOR * 0.5 * (np.sqrt(_dot(vi, vi)) + np.sqrt(_dot(vj, vj)))
     q = q + _EPS
     return (ki + q) / (ki + kj + 2.0 * q)
 
 
 def _pushes(i: np.ndarray, j: np.ndarray, deficit: np.ndarray, e: np.ndarray,
             fwd: np.ndarray, length: np.ndarray, n: int, share=0.5) -> np.ndarray:
-    """Displacements (n, 3): the deficit along e = c_i - c_j, i away from j, fish i
+    """Displacements (3, n): the deficit along e = c_i - c_j, i away from j, fish i
     taking ``share`` (half, or per pair, C6b) and j the rest.
 
     Crossing axes (e = 0) separate along f_i x f_j, or, when parallel too, along a
@@ -337,15 +338,14 @@ def _pushes(i: np.ndarray, j: np.ndarray, deficit: np.ndarray, e: np.ndarray,
     flat = _dot(e, e) < (1e-9 * length[i]) ** 2
     d = _unit(e)
     if flat.any():  # crossing axes (rare): the fallback directions only then
-        cross = np.cross(fwd[i], fwd[j])
+        cross = np.cross(fwd[:, i], fwd[:, j], axis=0)
         parallel = _dot(cross, cross) < 1e-12
-        fallback = np.where(parallel[:, None], _perpendicular(fwd[i]), _unit(cross))
-        d = np.where(flat[:, None], fallback, d)
+        fallback = np.where(parallel, _perpendicular(fwd[:, i]), _unit(cross))
+        d = np.where(flat, fallback, d)
     step_i, step_j = share * deficit, (1.0 - share) * deficit
     both = np.concatenate([i, j])
-    move = np.concatenate([step_i[:, None] * d, -step_j[:, None] * d])
-    return np.stack([np.bincount(both, weights=move[:, c], minlength=n) for c in range(3)],
-                    axis=1)
+    move = np.concatenate([step_i * d, -step_j * d], axis=1)
+    return np.stack([np.bincount(both, weights=move[c], minlength=n) for c in range(3)])
 
 
 def intersecting(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray,

@@ -49,7 +49,6 @@ class Constraints:
         top = float((P.actuator.max_speed * np.maximum(P.startle.speed_boost, 1.0)).max())
         self.skin = SKIN_STEPS * top * float(config.dt)
         self.pairs, self.built = None, None
-        self.centre, self.lim = tank.matrix[:3, 3], self.lim3.T.copy()
         self.tank, self.round = tank, tank.round  # a cylinder: held radially and in height
         self.r_lim, self.z_lim = self.lim3[0].copy(), self.lim3[2].copy()
         alpha = P.collision.max_slip  # C7: the slip limit (radians), off at 0
@@ -144,28 +143,28 @@ class Constraints:
                where=outside)
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
-        """Positions (n, 3) clamped into the tank within each fish's margin."""
+        """Positions (3, n) clamped into the tank within each fish's margin."""
         if self.round:
-            return self.tank.clamp((p - self.centre) @ self.R, self.lim) @ self.RT + self.centre
+            return self.R @ self.tank.clamp(self.RT @ (p - self.c3), self.lim3) + self.c3
         if self.aligned:
-            return np.clip(p - self.centre, -self.lim, self.lim) + self.centre
-        return np.clip((p - self.centre) @ self.R, -self.lim, self.lim) @ self.RT + self.centre
+            return np.clip(p - self.c3, self.neg_lim3, self.lim3) + self.c3
+        return self.R @ np.clip(self.RT @ (p - self.c3), self.neg_lim3, self.lim3) + self.c3
 
     def resolve_bodies(self, s: School, first: bool = True) -> np.ndarray:
         """C6: push intersecting bodies apart (inside the tank); which fish were. With
         C7 on, the skin is ``slip.SKIN`` and the ``first`` resolution of a step shares
         each push by who closed the gap (C6b); the later ones, after turns, halve it."""
-        p = s.pos.T
+        p = s.pos
         if self.pairs is None or collision.list_stale(p, self.built, self.skin):
             self.pairs = collision.pair_list(p, self.skin, self.length)
             self.built = p.copy()
         if not len(self.pairs[0]):
             return np.zeros(s.n, dtype=bool)
-        vel = (s.speed * s.fwd).T if self.slipping and first else None
-        moved, hits = collision.resolve(p, s.fwd.T, self.length, self.thickness,
+        vel = s.speed * s.fwd if self.slipping and first else None
+        moved, hits = collision.resolve(p, s.fwd, self.length, self.thickness,
                                         pairs=self.pairs, inside=self._inside, vel=vel,
                                         skin=slip.SKIN if self.slipping else collision.SKIN)
         if moved is not p:
-            s.pos[:] = moved.T
+            s.pos[:] = moved
             self.to_local(s)
         return hits > 0

@@ -250,9 +250,10 @@ class Senses:
         P, pos, fwd = self.P, s.pos.T, s.fwd.T
         if self.avoid_on:
             pairs = self._school_pairs() if self.topo_on and bool(np.all(self.topo)) else None
-            d, w = collision.avoidance(pos, fwd, s.speed, self.L, P.collision.thickness, self.reach,
-                                       P.collision.avoidance, self.facing_min, pairs=pairs)
-            s.avoid_dir, s.avoid_w = (d.T.copy(), w) if w.any() else (None, None)
+            d, w = collision.avoidance(s.pos, s.fwd, s.speed, self.L, P.collision.thickness,
+                                       self.reach, P.collision.avoidance, self.facing_min,
+                                       pairs=pairs)
+            s.avoid_dir, s.avoid_w = (d, w) if w.any() else (None, None)
         if self.habitat_on:
             bias = np.zeros((s.n, 3))
             for on, fn, args in (

@@ -86,7 +86,7 @@ def new_school(keys: np.ndarray, P: Traits, tank: Tank, margin: np.ndarray, m_fo
                                      initial_pitch)
     s = School(n, m_food)
     max_pitch = P.posture.max_pitch
-    s.pos[:] = pos0.T
+    s.pos[:] = pos0
     s.yaw[:] = yaw0
     np.clip(pitch0, -max_pitch, max_pitch, out=s.pitch)
     s.speed[:] = 0.3 * P.actuator.max_speed * rng.uniform(keys, _INIT_COUNTER, 4)
@@ -106,16 +106,17 @@ def _floats(value, shape: tuple, what: str) -> np.ndarray:
 
 
 def _start_pose(keys, tank: Tank, margin, initial_position, initial_yaw, initial_pitch):
-    """Start positions, headings and pitches: the given ones (checked) or drawn per fish."""
+    """Start positions (3, n), headings and pitches: the given ones (checked; rows (n, 3),
+    one per fish) or drawn per fish."""
     n = len(keys)
-    lim = tank.size / 2.0 - margin[:, None]
-    R, centre = tank.rotation, tank.matrix[:3, 3]
+    lim = tank.size[:, None] / 2.0 - margin
+    R, centre = tank.rotation, tank.matrix[:3, 3][:, None]
     if initial_position is None:
-        u3 = np.stack([rng.symmetric(keys, _INIT_COUNTER, k) for k in range(3)], axis=1)
+        u3 = np.stack([rng.symmetric(keys, _INIT_COUNTER, k) for k in range(3)])
         if tank.round:  # the square of draws mapped onto the disc, radius by radius
-            r = np.hypot(u3[:, 0], u3[:, 1])
-            u3[:, :2] *= (np.abs(u3[:, :2]).max(axis=1) / np.maximum(r, 1e-300))[:, None]
-        pos = centre + (u3 * lim * 0.8) @ R.T
+            r = np.hypot(u3[0], u3[1])
+            u3[:2] *= np.abs(u3[:2]).max(axis=0) / np.maximum(r, 1e-300)
+        pos = centre + R @ (u3 * lim * 0.8)
     else:
         pos = _floats(initial_position, (n, 3), "initial positions")
         local = tank.to_local(pos)
@@ -124,7 +125,7 @@ def _start_pose(keys, tank: Tank, margin, initial_position, initial_yaw, initial
             i = int(np.argmax(out))
             raise ParamError(f"fish {i} starts outside the tank at "
                              f"{np.round(pos[i], 4).tolist()}: move it inside the tank object")
-        pos = centre + tank.clamp(local, lim) @ R.T
+        pos = centre + R @ tank.clamp(local.T, lim)
     yaw = (rng.symmetric(keys, _INIT_COUNTER, 3) * math.pi if initial_yaw is None
            else _floats(initial_yaw, (n,), "initial yaw"))
     pitch = np.zeros(n) if initial_pitch is None else _floats(initial_pitch, (n,),

@@ -92,11 +92,11 @@ class Tank:
         return (r <= lim[:, 0]) & (np.abs(local[:, 2]) <= lim[:, 2])
 
     def clamp(self, local: np.ndarray, lim: np.ndarray) -> np.ndarray:
-        """Tank-frame points (n, 3) held within ``lim`` (n, 3) of the centre: per axis in
+        """Tank-frame points (3, n) held within ``lim`` (3, n) of the centre: per axis in
         a box; radially (lim x) and in height (lim z) in a cylinder."""
         if not self.round:
             return np.clip(local, -lim, lim)
-        return clamp_round(local, lim[:, 0], lim[:, 2])
+        return clamp_round(local, lim[0], lim[2])
 
     @classmethod
     def from_box(cls, matrix_world, local_min, local_max, shape: str = "box") -> Tank:
@@ -135,13 +135,12 @@ class Tank:
 
 
 def clamp_round(local: np.ndarray, r_lim, z_lim) -> np.ndarray:
-    """Points (n, 3) pulled radially within ``r_lim`` of the axis and within ``z_lim`` of
+    """Points (3, n) pulled radially within ``r_lim`` of the axis and within ``z_lim`` of
     mid-height (each (n,) or scalar)."""
     out = np.array(local, dtype=float)
-    r = np.hypot(out[:, 0], out[:, 1])
-    scale = np.where(r > r_lim, r_lim / np.maximum(r, 1e-300), 1.0)
-    out[:, :2] *= scale[:, None]
-    out[:, 2] = np.clip(out[:, 2], -z_lim, z_lim)
+    r = np.hypot(out[0], out[1])
+    out[:2] *= np.where(r > r_lim, r_lim / np.maximum(r, 1e-300), 1.0)
+    out[2] = np.clip(out[2], -z_lim, z_lim)
     return out
 
 

@@ -358,6 +358,7 @@ def test_a_hundred_heroes_and_a_thousand_instanced_never_intersect(lf):
     for f in range(1, 25):
         pos, fwd = _world_bodies(heroes, school.name, f)
         assert np.abs(pos - res.position[f - 1, order]).max() < 1e-4  # what was simulated
+        pos, fwd = pos.T, fwd.T  # per-object rows as the core's (3, n) columns
         i, j, gap = collision.intersecting(pos, fwd, length, thick)
         assert gap.size == 0 or gap.min() > -1e-5, (f, i[:5], j[:5], gap.min())
         a, b, r = collision.capsules(pos, fwd, length, thick)
