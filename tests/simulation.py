@@ -45,13 +45,13 @@ def cylinder(radius=R, height=0.12, rot=False):
 
 def tetra_school(n=30, seed=1):
     """``n`` neon tetras at random in a 20 cm cube, heading anywhere: positions and
-    headings (n, 3) and their per-fish parameters."""
+    headings as the core's (3, n) columns and their per-fish parameters."""
     rng = np.random.default_rng(seed)
     pos = rng.uniform(-0.1, 0.1, (n, 3))
     fwd = rng.normal(size=(n, 3))
     fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
     P = per_fish([load_preset("neon_tetra")] * n, np.arange(n, dtype=np.uint64))
-    return pos, fwd, P
+    return np.ascontiguousarray(pos.T), np.ascontiguousarray(fwd.T), P
 
 
 SLIDE_SCHOOLS = [("neon_tetra", 40, (0.6, 0.3, 0.3)), ("sapphire_devil", 12, (0.6, 0.3, 0.35)),

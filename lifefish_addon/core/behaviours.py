@@ -3,7 +3,8 @@
 They bias the two-stage core (force direction, module selection); they never replace
 it. They run only when schooling is on. Neighbours are all pairs (every fish in range
 counts, as the model says), computed with matrix products in blocks; overlapping pairs
-of a big school are found on a grid (``neighbours.close_pairs``).
+of a big school are found on a grid (``neighbours.close_pairs``). Arrays are (3, n)
+columns, one per fish (the simulation's layout), and per-fish (n,) values.
 """
 
 from __future__ import annotations
@@ -20,40 +21,41 @@ GRID_ABOVE = 256
 SEPARATE_GRID_ABOVE = 64
 
 
-def unit(v: np.ndarray, axis: int = -1) -> np.ndarray:
-    """Vectors along ``axis`` of v (rows by default) scaled to length 1 (zero stays zero)."""
+def unit(v: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Vectors along ``axis`` of v (columns by default) scaled to length 1 (zero stays
+    zero)."""
     n = np.linalg.norm(v, axis=axis, keepdims=True)
     return v / np.maximum(n, 1e-12)
 
 
 def social_direction(pos: np.ndarray, fwd: np.ndarray, P: Traits, cos_half_fov: np.ndarray,
                      see_all: np.ndarray, block: int = 512) -> np.ndarray:
-    """Separation + alignment + attraction from the neighbours each fish sees (n, 3).
+    """Separation + alignment + attraction from the neighbours each fish sees (3, n).
 
     All pairs, ``block`` fish at a time against the whole school: distances and view
     angles come from matrix products (|p_j - p_i|^2 = |p_i|^2 + |p_j|^2 - 2 p_i.p_j),
     so the (n, n, 3) differences are never built and memory stays O(block * n).
     """
-    n = len(pos)
+    n = pos.shape[1]
     out = np.zeros_like(pos)
-    sq = np.einsum("ij,ij->i", pos, pos)
-    own = np.einsum("ij,ij->i", pos, fwd)  # p_i . f_i
+    sq = np.einsum("ij,ij->j", pos, pos)
+    own = np.einsum("ij,ij->j", pos, fwd)  # p_i . f_i
     near_close = 2.0 * P.schooling.min_distance * P.fin.body_length
     sparse = n > GRID_ABOVE  # separation from the few close pairs, found on a grid
     if sparse:
-        out += P.schooling.separation[:, None] * unit(_away(pos, fwd, P, cos_half_fov, see_all,
-                                                     near_close))
+        out += P.schooling.separation * unit(_away(pos, fwd, P, cos_half_fov, see_all,
+                                                   near_close))
     for a in range(0, n, block):
         b = min(n, a + block)
-        p_i, rows = pos[a:b], np.arange(b - a)
-        d = p_i @ pos.T  # becomes the distance matrix, in place
+        p_i, rows = pos[:, a:b], np.arange(b - a)
+        d = p_i.T @ pos  # becomes the distance matrix, in place
         d *= -2.0
         d += sq[a:b, None]
         d += sq[None, :]
         np.maximum(d, 1e-24, out=d)
         np.sqrt(d, out=d)
         d[rows, a + rows] = np.inf
-        ahead = fwd[a:b] @ pos.T  # becomes the cosine of the angle off the heading
+        ahead = fwd[:, a:b].T @ pos  # becomes the cosine of the angle off the heading
         ahead -= own[a:b, None]
         ahead /= d
         seen = ahead > cos_half_fov[a:b, None]
@@ -63,86 +65,85 @@ def social_direction(pos: np.ndarray, fwd: np.ndarray, P: Traits, cos_half_fov: 
         has = count > 0
         if not has.any():
             continue
-        inv = (1.0 / np.maximum(count, 1))[:, None]
+        inv = 1.0 / np.maximum(count, 1)
         w = seen.astype(np.float64)
         # sum_j w_ij (p_j - p_i) / count and the mean heading, as products with the school.
-        centre = (w @ pos) * inv - has[:, None] * p_i
-        heading = (w @ fwd) * inv
-        part = (P.schooling.alignment[a:b, None] * unit(heading) * has[:, None]
-                + P.schooling.attraction[a:b, None] * unit(centre) * has[:, None])
+        centre = (pos @ w.T) * inv - has * p_i
+        heading = (fwd @ w.T) * inv
+        part = (P.schooling.alignment[a:b] * unit(heading) * has
+                + P.schooling.attraction[a:b] * unit(centre) * has)
         if not sparse:
             c = seen & (d < near_close[a:b, None])
             c = np.divide(c, d * d, out=np.zeros_like(d), where=c)
-            away = -(c @ pos - c.sum(axis=1)[:, None] * p_i)  # -sum_j c_ij (p_j - p_i)
-            part += P.schooling.separation[a:b, None] * unit(away)
-        out[a:b] += part
+            away = -(pos @ c.T - c.sum(axis=1) * p_i)  # -sum_j c_ij (p_j - p_i)
+            part += P.schooling.separation[a:b] * unit(away)
+        out[:, a:b] += part
     return out
 
 
 def social_topological(pos: np.ndarray, fwd: np.ndarray, P: Traits, cos_half_fov: np.ndarray,
                        see_all: np.ndarray, picked: np.ndarray) -> np.ndarray:
-    """``social_direction`` over each fish's k nearest only (topological rule), (n, 3).
+    """``social_direction`` over each fish's k nearest only (topological rule), (3, n).
 
     ``picked`` (n, k) are the neighbours' indices, -1 padded (``neighbours.k_nearest``);
     of them count those within range and in view, as the metric rule does: O(n k).
     """
     valid = picked >= 0
     j = np.where(valid, picked, 0)
-    rel = pos[j] - pos[:, None, :]  # p_j - p_i, (n, k, 3)
-    d = np.sqrt(np.maximum(np.einsum("nkc,nkc->nk", rel, rel), 1e-24))
+    rel = pos[:, j] - pos[:, :, None]  # p_j - p_i, (3, n, k)
+    d = np.sqrt(np.maximum(np.einsum("cnk,cnk->nk", rel, rel), 1e-24))
     seen = valid & (d < P.schooling.neighbour_range[:, None])
-    seen &= see_all[:, None] | (np.einsum("nkc,nc->nk", rel, fwd) / d > cos_half_fov[:, None])
+    seen &= see_all[:, None] | (np.einsum("cnk,cn->nk", rel, fwd) / d > cos_half_fov[:, None])
     count = np.count_nonzero(seen, axis=1)
-    has = (count > 0)[:, None]
+    has = count > 0
     w = seen / np.maximum(count, 1)[:, None]
-    centre = np.einsum("nk,nkc->nc", w, rel)
-    heading = np.einsum("nk,nkc->nc", w, fwd[j])
+    centre = np.einsum("nk,cnk->cn", w, rel)
+    heading = np.einsum("nk,cnk->cn", w, fwd[:, j])
     near_close = 2.0 * P.schooling.min_distance * P.fin.body_length
     c = (seen & (d < near_close[:, None])) / (d * d)
-    away = -np.einsum("nk,nkc->nc", c, rel)
-    return (P.schooling.separation[:, None] * unit(away)
-            + P.schooling.alignment[:, None] * unit(heading) * has
-            + P.schooling.attraction[:, None] * unit(centre) * has)
+    away = -np.einsum("nk,cnk->cn", c, rel)
+    return (P.schooling.separation * unit(away)
+            + P.schooling.alignment * unit(heading) * has
+            + P.schooling.attraction * unit(centre) * has)
 
 
 def _away(pos, fwd, P, cos_half_fov, see_all, near_close) -> np.ndarray:
     """-sum_j (p_j - p_i) / d_ij^2 over the seen neighbours closer than ``near_close``."""
-    n = len(pos)
-    i, j = close_pairs(pos.T, float(near_close.max()))
-    rel = pos[j] - pos[i]
-    d = np.sqrt(np.maximum(np.einsum("ij,ij->i", rel, rel), 1e-24))
+    n = pos.shape[1]
+    i, j = close_pairs(pos, float(near_close.max()))
+    rel = pos[:, j] - pos[:, i]
+    d = np.sqrt(np.maximum(np.einsum("ij,ij->j", rel, rel), 1e-24))
     ok = (d < near_close[i]) & (d < P.schooling.neighbour_range[i]) & (
-        see_all[i] | (np.einsum("ij,ij->i", rel, fwd[i]) / d > cos_half_fov[i]))
-    i, rel, d = i[ok], rel[ok], d[ok]
+        see_all[i] | (np.einsum("ij,ij->j", rel, fwd[:, i]) / d > cos_half_fov[i]))
+    i, rel, d = i[ok], rel[:, ok], d[ok]
     wgt = -1.0 / (d * d)
-    return np.stack([np.bincount(i, weights=wgt * rel[:, k], minlength=n)
-                     for k in range(3)], axis=1)
+    return np.stack([np.bincount(i, weights=wgt * rel[k], minlength=n) for k in range(3)])
 
 
 def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Push apart every pair closer than the larger of their minimum distances.
 
-    Returns the new positions and, per fish, whether it was pushed.
+    Returns the new positions (3, n) and, per fish, whether it was pushed.
     """
-    n = len(pos)
+    n = pos.shape[1]
     if n > SEPARATE_GRID_ABOVE:
-        i, j = close_pairs(pos.T, float(min_dist.max()))
+        i, j = close_pairs(pos, float(min_dist.max()))
     else:
         i, j = (a.ravel() for a in np.nonzero(~np.eye(n, dtype=bool)))
-    rel = pos[i] - pos[j]  # p_i - p_j
-    d = np.linalg.norm(rel, axis=1)
+    rel = pos[:, i] - pos[:, j]  # p_i - p_j
+    d = np.linalg.norm(rel, axis=0)
     need = np.maximum(min_dist[i], min_dist[j])
     hit = d < need
     if not hit.any():
         return pos, np.zeros(n, dtype=bool)
-    i, j, rel, d = i[hit], j[hit], rel[hit], d[hit]
+    i, j, rel, d = i[hit], j[hit], rel[:, hit], d[hit]
     deficit = need[hit] - d
     # Coincident fish: separate along a fixed axis so the result stays deterministic.
-    dirs = np.where((d > 1e-12)[:, None], rel / np.maximum(d, 1e-12)[:, None],
-                    np.sign(i - j)[:, None] * np.array([0.0, 0.0, 1.0]))
+    dirs = np.where(d > 1e-12, rel / np.maximum(d, 1e-12),
+                    np.sign(i - j) * np.array([[0.0], [0.0], [1.0]]))
     # Half the deficit each, scaled down by the number of overlaps so pushes don't pile up.
     k = np.bincount(i, minlength=n)
-    push = np.stack([np.bincount(i, weights=0.5 * deficit * dirs[:, c], minlength=n)
-                     for c in range(3)], axis=1) / np.sqrt(np.maximum(k, 1))[:, None]
+    push = np.stack([np.bincount(i, weights=0.5 * deficit * dirs[c], minlength=n)
+                     for c in range(3)]) / np.sqrt(np.maximum(k, 1))
     return pos + push, k > 0
 

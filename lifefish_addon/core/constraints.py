@@ -72,8 +72,8 @@ class Constraints:
         if self.slipping:
             copyto(self.start, pos)
         if self.separating:
-            moved, pushed = separate(pos.T, self.min_sep)
-            pos[:] = moved.T
+            moved, pushed = separate(pos, self.min_sep)
+            pos[:] = moved
             s.separated += pushed
         if self.obstacles is not None:
             od, on = self.obstacles.sample(pos.T)

@@ -64,7 +64,7 @@ class Memory:
             s.burst |= onset
         fleeing = s.fear > FLEEING
         s.chasing = s.chasing & ~fleeing
-        flee = unit(away).T + (s.wall_until > t) * unit(s.wall_dir, axis=0)
+        flee = unit(away, axis=1).T + (s.wall_until > t) * unit(s.wall_dir)
         s.mode |= fleeing
         s.target_dir = np.where(fleeing, flee, s.target_dir)
 

@@ -280,21 +280,21 @@ class Senses:
         return i, self.picked[i, j]
 
     def school(self, s: School, step: int) -> np.ndarray:
-        """Separation, alignment and attraction (n, 3): every neighbour in range (metric
+        """Separation, alignment and attraction (3, n): every neighbour in range (metric
         rule) or the k nearest (topological rule, the set re-picked every repick time,
         their positions and headings read now)."""
-        P, pos, fwd = self.P, s.pos.T, s.fwd.T
+        P, pos, fwd = self.P, s.pos, s.fwd
         if not self.topo_on:
             return social_direction(pos, fwd, P, self.cos_half_fov, self.see_all)
         if self.picked is None or step >= self.next_pick:
             self.next_pick = step + self.repick_steps
-            self.picked, _ = k_nearest(s.pos, self.k,
+            self.picked, _ = k_nearest(pos, self.k,
                                        max_range=float(P.schooling.neighbour_range.max()))
             self.picked[np.arange(self.k)[None, :] >= P.schooling.topological_k[:, None]] = -1
         out = social_topological(pos, fwd, P, self.cos_half_fov, self.see_all, self.picked)
         if not np.all(self.topo):
             metric = social_direction(pos, fwd, P, self.cos_half_fov, self.see_all)
-            out = np.where(self.topo[:, None], out, metric)
+            out = np.where(self.topo, out, metric)
         return out
 
     def drift(self, s: School, t: float, step: int = 0) -> np.ndarray | None:
@@ -306,11 +306,11 @@ class Senses:
         P = self.P
         bias = np.zeros((3, s.n)) if self.place_bias is None else self.place_bias.copy()
         if self.schooling:
-            bias += self.school(s, step).T
+            bias += self.school(s, step)
         if self.goal_on:  # a fish heading for its goal leaves its habitat's places
             to_goal = self.goal.at(t)[0][:, None] - s.pos
             far = np.sqrt((to_goal * to_goal).sum(axis=0)) > P.goal.radius
             if self.place_bias is not None:
                 bias -= (far * (P.goal.weight > 0)) * self.place_bias
-            bias += (P.goal.weight * far) * unit(to_goal, axis=0)
+            bias += (P.goal.weight * far) * unit(to_goal)
         return bias

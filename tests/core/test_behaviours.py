@@ -1,6 +1,7 @@
 """Behaviours beyond the paper (core/behaviours.py): separation, alignment and
 attraction, measured on whole runs; the metric and topological rules against their
-references; blocked and grid computations against dense ones."""
+references; blocked and grid computations against dense ones. The core's arrays are
+(3, n) columns, one per fish."""
 
 import numpy as np
 import pytest
@@ -41,10 +42,10 @@ def test_separation_keeps_fish_apart_and_school_is_tighter():
 
 def test_topological_rule_with_every_fish_picked_is_the_metric_rule():
     pos, fwd, P = school()
-    n = len(pos)
+    n = pos.shape[1]
     cos_fov = np.cos(P.senses.fov / 2.0)  # radians in the run context
     see_all = P.senses.fov >= np.radians(360.0)
-    picked, _ = k_nearest(pos.T, n - 1)
+    picked, _ = k_nearest(pos, n - 1)
     assert (picked >= 0).all()
     metric = social_direction(pos, fwd, P, cos_fov, see_all)
     topo = social_topological(pos, fwd, P, cos_fov, see_all, picked)
@@ -54,8 +55,8 @@ def test_topological_rule_with_every_fish_picked_is_the_metric_rule():
 
 def test_topological_rule_heeds_only_the_k_nearest():
     pos, fwd, P = school()
-    cos_fov, see_all = np.full(len(pos), -1.0), np.ones(len(pos), bool)
-    picked, _ = k_nearest(pos.T, 3)
+    cos_fov, see_all = np.full(pos.shape[1], -1.0), np.ones(pos.shape[1], bool)
+    picked, _ = k_nearest(pos, 3)
     far = picked.copy()
     far[:, 2] = -1  # forget the third nearest: the result must change
     a = social_topological(pos, fwd, P, cos_fov, see_all, picked)
@@ -66,9 +67,9 @@ def test_topological_rule_heeds_only_the_k_nearest():
 def test_social_direction_blocks_give_the_same_answer(monkeypatch):
     rng = np.random.default_rng(5)
     n = 300
-    pos = rng.normal(0, 0.1, (n, 3))
-    fwd = rng.normal(size=(n, 3))
-    fwd /= np.linalg.norm(fwd, axis=1, keepdims=True)
+    pos = np.ascontiguousarray(rng.normal(0, 0.1, (n, 3)).T)
+    fwd = np.ascontiguousarray(rng.normal(size=(n, 3)).T)
+    fwd /= np.linalg.norm(fwd, axis=0, keepdims=True)
     P, cos_half, see_all = _school_params(n)
     whole = behaviours.social_direction(pos, fwd, P, cos_half, see_all, block=n)
     assert np.abs(whole).max() > 0.5
@@ -77,12 +78,13 @@ def test_social_direction_blocks_give_the_same_answer(monkeypatch):
         np.testing.assert_allclose(got, whole, atol=1e-12)
     assert n > behaviours.GRID_ABOVE  # separation came from grid pairs: same as dense
     near = 2 * P.schooling.min_distance * P.fin.body_length
-    assert np.count_nonzero(behaviours._away(pos, fwd, P, cos_half, see_all, near).any(1)) > 20
+    assert np.count_nonzero(behaviours._away(pos, fwd, P, cos_half, see_all, near).any(0)) > 20
     monkeypatch.setattr(behaviours, "GRID_ABOVE", 10 ** 9)
     dense = behaviours.social_direction(pos, fwd, P, cos_half, see_all)
     np.testing.assert_allclose(dense, whole, atol=1e-12)
-    # Against the direct sums for one fish: sum_j w_ij (p_j - p_i) over the fish it sees.
-    i = 0
+    # Against the direct sums for one fish: sum_j w_ij (p_j - p_i) over the fish it sees,
+    # written with rows (n, 3).
+    pos, fwd, i = pos.T, fwd.T, 0
     rel = pos - pos[i]
     d = np.linalg.norm(rel, axis=1)
     d[i] = np.inf
@@ -95,7 +97,7 @@ def test_social_direction_blocks_give_the_same_answer(monkeypatch):
     unit = behaviours.unit
     expect = (P.schooling.separation[i] * unit(away) + P.schooling.alignment[i] * unit(heading)
               + P.schooling.attraction[i] * unit(centre))
-    np.testing.assert_allclose(whole[i], expect, atol=1e-12)
+    np.testing.assert_allclose(whole[:, i], expect, atol=1e-12)
 
 
 def _school_params(n):
@@ -130,7 +132,8 @@ def test_separate_matches_the_dense_reference(monkeypatch, grid):
     pos = rng.uniform(0, 0.3, (n, 3))
     pos[1] = pos[0]  # coincident fish are pushed apart along a fixed axis
     md = rng.uniform(0.01, 0.02, n)
-    moved, pushed = behaviours.separate(pos, md)
+    moved, pushed = behaviours.separate(np.ascontiguousarray(pos.T), md)
+    moved = moved.T  # against the reference's rows
     ref, ref_pushed = _dense_separate(pos, md)
     assert ref_pushed.sum() > 10 and pushed[0] and pushed[1]
     np.testing.assert_array_equal(pushed, ref_pushed)

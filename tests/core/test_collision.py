@@ -249,7 +249,6 @@ def test_resolve_inside_a_box_keeps_fish_in_and_apart():
 
 def test_avoidance_over_all_pairs_given_is_the_grid_search():
     pos, fwd, _ = tetra_school(n=40, seed=2)
-    pos, fwd = cols(pos), cols(fwd)
     n = pos.shape[1]
     L, th = np.full(n, 0.03), np.full(n, 0.2)
     args = (pos, fwd, np.full(n, 0.1), L, th, np.full(n, 0.06), np.ones(n), np.zeros(n))
