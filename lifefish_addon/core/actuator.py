@@ -309,7 +309,7 @@ class Actuator:
         an unrotated tank from the gaps of ``near_glass`` and the tank-frame rows of
         the state (the same numbers as ``habitat.glass_speed_limit``)."""
         if self.round or not self.aligned:
-            return habitat.glass_speed_limit(self.tank, s.pos.T, s.fwd.T, self.length,
+            return habitat.glass_speed_limit(self.tank, s.pos, s.fwd, self.length,
                                              brake)
         out = self.out2
         sign(s.local[:2], out=out)

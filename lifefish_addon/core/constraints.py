@@ -76,11 +76,11 @@ class Constraints:
             pos[:] = moved
             s.separated += pushed
         if self.obstacles is not None:
-            od, on = self.obstacles.sample(pos.T)
+            od, on = self.obstacles.sample(pos)
             inside = od < self.gap
             if inside.any():
                 s.contained += inside
-                pos += (maximum(self.gap - od, 0.0) * inside) * on.T
+                pos += (maximum(self.gap - od, 0.0) * inside) * on
         self.to_local(s)
         if self.round:
             self._hold_round(s)

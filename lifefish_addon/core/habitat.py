@@ -1,9 +1,10 @@
 """Beyond the paper: where in the tank a fish likes to be, as steering biases.
 
-Every function returns a desired world heading per fish (n, 3, unit) and a weight
+Every function returns a desired world heading per fish (3, n, unit) and a weight
 (n,) >= 0, the form of the schooling bias: the step adds weight * heading to the
 free-swimming bias and aims the force by min(|bias|, 1) of the error. Arrays are
-(n, 3) rows of the whole school and (n,) per-fish values; the tank is in its own
+(3, n) columns of the whole school, one per fish (the simulation's layout), and (n,)
+per-fish values; the tank is in its own
 frame (x, y along the glass, z up, origin at the centre; ``matrix`` maps it to the
 world). The laws, with c in [-1, 1] how far the fish is from where it wants to be:
 
@@ -28,6 +29,9 @@ from typing import Protocol
 import numpy as np
 
 _EPS = 1e-12
+_LEVEL = np.array([[1.0], [1.0], [0.0]])  # keeps a column's x and y
+_UP = np.array([[0.0], [0.0], [1.0]])
+_X = np.array([[1.0], [0.0], [0.0]])
 CLOSING = 0.05  # H4: the cosine toward a pane above which a fish swims toward it
 
 
@@ -45,56 +49,62 @@ def _round(tank: Box) -> bool:
 
 
 def radial(local: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Distance from the axis (n,) and outward unit normal (n, 3, level) of tank-frame
+    """Distance from the axis (n,) and outward unit normal (3, n, level) of tank-frame
     points in a cylinder; on the axis, the level heading of ``f`` stands in."""
-    r = np.hypot(local[:, 0], local[:, 1])
-    n = local * np.array([1.0, 1.0, 0.0])
+    r = np.hypot(local[0], local[1])
+    n = local * _LEVEL
     at_axis = r < 1e-12
     if at_axis.any():
-        n[at_axis] = _horizontal(f[at_axis])
+        n[:, at_axis] = _horizontal(f[:, at_axis])
     return r, _unit(n)
 
 
 class Distances(Protocol):
-    """Obstacles: ``sample(points)`` gives distance (n,) and unit outward gradient (n, 3)."""
+    """Obstacles: ``sample(points)`` at points (3, n) gives distance (n,) and unit outward
+    gradient (3, n)."""
 
     def sample(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    # np.linalg.norm(v, axis=1, keepdims=True) as it computes it, without its wrapper
-    return v / np.maximum(np.sqrt(np.add.reduce(v * v, axis=1, keepdims=True)), _EPS)
+    # np.linalg.norm(v, axis=0, keepdims=True) as it computes it, without its wrapper
+    return v / np.maximum(np.sqrt(np.add.reduce(v * v, axis=0, keepdims=True)), _EPS)
+
+
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Column by column dot products (n,) of u and v (3, n)."""
+    return np.einsum("ij,ij->j", u, v)
 
 
 def _local(tank: Box, pos: np.ndarray, fwd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Positions and forward axes (n, 3) in the tank frame."""
-    R = tank.rotation
-    return (pos - tank.matrix[:3, 3]) @ R, fwd @ R
+    """Positions and forward axes (3, n) in the tank frame."""
+    RT = tank.inverse
+    return RT @ (pos - tank.matrix[:3, 3:]), RT @ fwd
 
 
 def _horizontal(f: np.ndarray) -> np.ndarray:
-    """The level heading (n, 3) of forward axes f (the frame's x where f is vertical)."""
-    h = f * np.array([1.0, 1.0, 0.0])
-    flat = np.einsum("ij,ij->i", h, h) < 1e-12
-    h[flat] = [1.0, 0.0, 0.0]
+    """The level heading (3, n) of forward axes f (the frame's x where f is vertical)."""
+    h = f * _LEVEL
+    flat = _dot(h, h) < 1e-12
+    h[:, flat] = _X
     return _unit(h)
 
 
 def hold_distance(fwd: np.ndarray, normal: np.ndarray, distance: np.ndarray,
                   preferred: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """H1: the heading (n, 3) that holds ``preferred`` from a surface (normal outward).
+    """H1: the heading (3, n) that holds ``preferred`` from a surface (normal outward).
 
-    ``distance`` (n,) is from the surface along ``normal`` (n, 3, unit), ``scale`` the
+    ``distance`` (n,) is from the surface along ``normal`` (3, n, unit), ``scale`` the
     distance error at which the fish heads straight at (or away from) the surface.
     Facing the surface squarely, it turns to the horizontal side normal x up.
     """
-    t = fwd - np.einsum("ij,ij->i", fwd, normal)[:, None] * normal
-    square = np.einsum("ij,ij->i", t, t) < 1e-12
+    t = fwd - _dot(fwd, normal) * normal
+    square = _dot(t, t) < 1e-12
     if square.any():
-        side = np.cross(normal[square], [0.0, 0.0, 1.0])
-        side[np.einsum("ij,ij->i", side, side) < 1e-12] = [1.0, 0.0, 0.0]
-        t[square] = side
-    c = np.clip((distance - preferred) / np.maximum(scale, _EPS), -1.0, 1.0)[:, None]
+        side = np.cross(normal[:, square], [0.0, 0.0, 1.0], axisa=0, axisc=0)
+        side[:, _dot(side, side) < 1e-12] = _X
+        t[:, square] = side
+    c = np.clip((distance - preferred) / np.maximum(scale, _EPS), -1.0, 1.0)
     return _unit((1.0 - np.abs(c)) * _unit(t) - c * normal)
 
 
@@ -107,26 +117,27 @@ def wall_following(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndarr
     follows the nearest pane when it sees it: closer than its view range (or twice the
     preferred distance, whichever is more); in a box's corner, the other panes closer
     than d* push it inward. Heading
-    (n, 3) in the world and weight (n,); weight 0 where off or no pane is in range.
+    (3, n) in the world and weight (n,); weight 0 where off or no pane is in range.
     """
     local, f = _local(tank, pos, fwd)
     if _round(tank):
         return _round_following(tank, local, f, length, wall_distance, weight, view_range)
-    half = tank.size / 2.0
-    gaps = np.concatenate([half[:2] - local[:, :2], half[:2] + local[:, :2]], axis=1)
-    k = np.argmin(gaps, axis=1)  # +x, +y, -x, -y
-    delta = gaps[np.arange(len(pos)), k]
+    half = tank.size[:2, None] / 2.0
+    gaps = np.concatenate([half - local[:2], half + local[:2]])  # (4, n)
+    k = np.argmin(gaps, axis=0)  # +x, +y, -x, -y
+    fish = np.arange(pos.shape[1])
+    delta = gaps[k, fish]
     normal = np.zeros_like(local)
-    normal[np.arange(len(pos)), k % 2] = np.where(k < 2, 1.0, -1.0)
+    normal[k % 2, fish] = np.where(k < 2, 1.0, -1.0)
     pref = wall_distance * length
     heading = hold_distance(f, -normal, delta, pref, np.maximum(pref, length))
     # In a corner the other panes closer than d* push inward too, so that following
     # one pane never runs the fish into the next.
-    inward = np.maximum(pref[:, None] - gaps, 0.0) / np.maximum(pref, _EPS)[:, None]
-    inward[np.arange(len(pos)), k] = 0.0
-    heading[:, :2] += inward[:, 2:] - inward[:, :2]
+    inward = np.maximum(pref - gaps, 0.0) / np.maximum(pref, _EPS)
+    inward[k, fish] = 0.0
+    heading[:2] += inward[2:] - inward[:2]
     engaged = (pref > 0) & (delta < np.maximum(view_range, 2.0 * pref))
-    return _unit(heading) @ tank.inverse, weight * engaged
+    return tank.rotation @ _unit(heading), weight * engaged
 
 
 def _round_following(tank: Box, local: np.ndarray, f: np.ndarray, length: np.ndarray,
@@ -138,7 +149,7 @@ def _round_following(tank: Box, local: np.ndarray, f: np.ndarray, length: np.nda
     pref = wall_distance * length
     heading = hold_distance(f, -out, delta, pref, np.maximum(pref, length))
     engaged = (pref > 0) & (delta < np.maximum(view_range, 2.0 * pref))
-    return heading @ tank.inverse, weight * engaged
+    return tank.rotation @ heading, weight * engaged
 
 
 def wall_trigger(view_range: np.ndarray, wall_distance: np.ndarray, length: np.ndarray,
@@ -171,10 +182,10 @@ def glass_speed_limit(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.nd
     if _round(tank):  # one round pane: the gap R - r and the cosine toward its normal
         r, normal = radial(local, f)
         gap = tank.size[0] / 2.0 - r - 0.5 * length
-        return glass_limit(gap[None], np.einsum("ij,ij->i", normal, f)[None], brake_time)
-    gap = tank.size[:2] / 2.0 - np.abs(local[:, :2]) - 0.5 * length[:, None]
-    out = np.sign(local[:, :2]) * f[:, :2]  # cosine toward each pane the fish is nearer
-    return glass_limit(gap.T, out.T, brake_time)
+        return glass_limit(gap[None], _dot(normal, f)[None], brake_time)
+    gap = tank.size[:2, None] / 2.0 - np.abs(local[:2]) - 0.5 * length
+    out = np.sign(local[:2]) * f[:2]  # cosine toward each pane the fish is nearer
+    return glass_limit(gap, out, brake_time)
 
 
 def glass_limit(gap: np.ndarray, out: np.ndarray, brake_time: np.ndarray) -> np.ndarray:
@@ -196,12 +207,12 @@ def depth_band(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndarray,
     """
     local, f = _local(tank, pos, fwd)
     height = tank.size[2]
-    share = local[:, 2] / height + 0.5
+    share = local[2] / height + 0.5
     below = np.maximum(centre - width / 2.0 - share, 0.0)
     above = np.maximum(share - centre - width / 2.0, 0.0)
     c = np.clip((below - above) * height / length, -1.0, 1.0)
-    heading = _unit(_horizontal(f) + c[:, None] * np.array([0.0, 0.0, 1.0]))
-    return heading @ tank.inverse, weight * np.abs(c) * (width > 0)
+    heading = _unit(_horizontal(f) + c * _UP)
+    return tank.rotation @ heading, weight * np.abs(c) * (width > 0)
 
 
 def bottom_affinity(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndarray,
@@ -212,10 +223,10 @@ def bottom_affinity(tank: Box, pos: np.ndarray, fwd: np.ndarray, length: np.ndar
     below it; its weight is ``affinity`` throughout (0 = off).
     """
     local, f = _local(tank, pos, fwd)
-    above = local[:, 2] + tank.size[2] / 2.0
+    above = local[2] + tank.size[2] / 2.0
     c = np.clip((above - length) / length, -1.0, 1.0)
-    heading = _unit(_horizontal(f) - c[:, None] * np.array([0.0, 0.0, 1.0]))
-    return heading @ tank.inverse, np.array(affinity, dtype=float)
+    heading = _unit(_horizontal(f) - c * _UP)
+    return tank.rotation @ heading, np.array(affinity, dtype=float)
 
 
 def cover_affinity(obstacles: Distances, pos: np.ndarray, fwd: np.ndarray,

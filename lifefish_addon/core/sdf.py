@@ -2,7 +2,9 @@
 
 The Blender layer samples distances (a BVH tree's nearest point) and ray crossings on
 the grid these helpers lay out, and assembles them into ``simulate.SdfGrid`` values.
-Grid order is C order over (i, j, k): x slowest, z fastest.
+Grid order is C order over (i, j, k): x slowest, z fastest. The nodes are (n, 3) rows,
+one point per row as the Blender layer's BVH queries take them; the simulation samples
+the finished grid (``SdfGrid.sample``) at (3, n) columns, its layout everywhere.
 """
 
 from __future__ import annotations

@@ -195,8 +195,7 @@ class Senses:
         Seen like walls: steer along the surface from the wall steer (or forward) and push
         away along the distance gradient.
         """
-        od, on = self.obstacles.sample(s.pos.T)
-        on = on.T
+        od, on = self.obstacles.sample(s.pos)
         into = -(s.fwd * on).sum(axis=0)
         seen_o = (od < self.obstacle_range) & (into > self.facing_min)
         if not seen_o.any():
@@ -247,15 +246,14 @@ class Senses:
         if step < self.next_look or not (self.avoid_on or self.habitat_on):
             return
         self.next_look = step + self.react_steps
-        P, pos, fwd = self.P, s.pos.T, s.fwd.T
+        P, pos, fwd = self.P, s.pos, s.fwd
         if self.avoid_on:
             pairs = self._school_pairs() if self.topo_on and bool(np.all(self.topo)) else None
-            d, w = collision.avoidance(s.pos, s.fwd, s.speed, self.L, P.collision.thickness,
-                                       self.reach, P.collision.avoidance, self.facing_min,
-                                       pairs=pairs)
+            d, w = collision.avoidance(pos, fwd, s.speed, self.L, P.collision.thickness, self.reach,
+                                       P.collision.avoidance, self.facing_min, pairs=pairs)
             s.avoid_dir, s.avoid_w = (d, w) if w.any() else (None, None)
         if self.habitat_on:
-            bias = np.zeros((s.n, 3))
+            bias = np.zeros((3, s.n))
             for on, fn, args in (
                     (self.follow_on, habitat.wall_following,
                      (P.habitat.wall_distance, P.habitat.wall_weight, self.view)),
@@ -265,12 +263,12 @@ class Senses:
                      (P.habitat.bottom_affinity,))):
                 if on:
                     heading, weight = fn(self.tank, pos, fwd, self.L, *args)
-                    bias += weight[:, None] * heading
+                    bias += weight * heading
             if self.cover_on:
                 heading, weight = habitat.cover_affinity(self.obstacles, pos, fwd, self.L,
                                                          P.habitat.cover_affinity)
-                bias += weight[:, None] * heading
-            self.place_bias = np.ascontiguousarray(bias.T)
+                bias += weight * heading
+            self.place_bias = bias
 
     def _school_pairs(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The k nearest as ordered pairs (i, j), the bodies a schooling fish watches."""

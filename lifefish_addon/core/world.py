@@ -211,27 +211,28 @@ class SdfGrid:
             raise ParamError("obstacles: the distance grid must be finite")
         object.__setattr__(self, "origin", o)
         object.__setattr__(self, "values", v)
-        object.__setattr__(self, "grad", np.stack(np.gradient(v, float(self.spacing)), -1))
+        object.__setattr__(self, "grad", np.stack(np.gradient(v, float(self.spacing))))
 
     def sample(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Trilinear distance (n,) and unit gradient (n, 3) at world points (n, 3).
+        """Trilinear distance (n,) and unit gradient (3, n) at world points (3, n), one
+        column per point (the simulation's layout).
 
         The eight corners of every point's cell at once: one gather of values and
         gradients, weights as products of the per-axis fractions.
         """
         v = self.values
-        hi = np.array(v.shape) - 1
-        g = np.minimum(np.maximum((points - self.origin) / self.spacing, 0.0), hi)
+        hi = np.array(v.shape)[:, None] - 1
+        g = np.minimum(np.maximum((points - self.origin[:, None]) / self.spacing, 0.0), hi)
         i0 = np.minimum(g.astype(np.int64), hi - 1)  # floor, as g >= 0
         f = g - i0
         _, ny, nz = v.shape
-        idx = ((i0[:, 0] * ny + i0[:, 1]) * nz + i0[:, 2])[:, None] + (
+        idx = ((i0[0] * ny + i0[1]) * nz + i0[2])[:, None] + (
             (_CORNERS[:, 0] * ny + _CORNERS[:, 1]) * nz + _CORNERS[:, 2])[None, :]
-        both = np.stack([1.0 - f, f], axis=2)  # (n, axis, 0 or 1)
-        w = both[:, 0, _CORNERS[:, 0]] * both[:, 1, _CORNERS[:, 1]] * both[:, 2, _CORNERS[:, 2]]
+        both = np.stack([1.0 - f, f], axis=2)  # (axis, n, 0 or 1)
+        w = both[0][:, _CORNERS[:, 0]] * both[1][:, _CORNERS[:, 1]] * both[2][:, _CORNERS[:, 2]]
         d = np.einsum("nc,nc->n", w, v.reshape(-1)[idx])
-        grad = np.einsum("nc,nck->nk", w, self.grad.reshape(-1, 3)[idx])
-        grad /= np.maximum(np.linalg.norm(grad, axis=1), 1e-12)[:, None]
+        grad = np.einsum("nc,knc->kn", w, self.grad.reshape(3, -1)[:, idx])
+        grad /= np.maximum(np.linalg.norm(grad, axis=0), 1e-12)
         return d, grad
 
 

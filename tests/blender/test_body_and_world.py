@@ -57,7 +57,7 @@ def test_obstacle_mesh_is_never_entered(lf):
     assert p.obstacles is not None and p.sdf_spacing == pytest.approx(0.01, rel=0.15)
     assert p.obstacles.values.size <= lf.world.MAX_SDF_CELLS
     # The grid is a signed distance: negative at the centre, about the radius there.
-    d0, _ = p.obstacles.sample(c[None])
+    d0, _ = p.obstacles.sample(c[:, None])
     assert d0[0] == pytest.approx(-r, abs=0.01)
     assert bpy.ops.lifefish.bake() == {"FINISHED"}
     pos = scenes.locations(fish)
@@ -78,8 +78,8 @@ def test_obstacle_grid_is_reused_until_an_obstacle_changes(lf):
     bpy.context.view_layer.update()
     moved = lf.bake.plan(scene, fish).obstacles
     assert moved is not first
-    d_old, _ = first.sample(CENTRE[None] + [[0.1, 0, 0]])
-    d_new, _ = moved.sample(CENTRE[None] + [[0.1, 0, 0]])
+    d_old, _ = first.sample(CENTRE[:, None] + [[0.1], [0], [0]])  # one (3, 1) column
+    d_new, _ = moved.sample(CENTRE[:, None] + [[0.1], [0], [0]])
     assert d_old[0] > 0 > d_new[0]  # the rock's new centre is inside it only now
 
 
