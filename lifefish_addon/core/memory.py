@@ -1,6 +1,7 @@
 """Layer 2, sensory memory and mode: a target seen is remembered for ``memory_time``;
 while any is remembered the fish swims target-oriented, otherwise free. Fear of a
-predator decays over ``calm_time``.
+predator decays over ``calm_time``. Arrays are (3, n) columns, one per fish, and the
+food's (3, m) (``Points.at``).
 """
 
 from __future__ import annotations
@@ -45,17 +46,18 @@ class Memory:
         active = (s.food_until > t) & s.alive[s.food_idx]
         s.mode |= active
         s.chasing = active
-        s.target_dir = np.where(active, (fpos[s.food_idx] - head).T, s.wall_dir)
+        s.target_dir = np.where(active, fpos[:, s.food_idx] - head, s.wall_dir)
 
     def chase(self, s: School, fpos: np.ndarray, head: np.ndarray) -> None:
         """Between sensing instants: the remembered item, seen from where the head is now."""
         if s.chasing.any():
-            s.target_dir = np.where(s.chasing, (fpos[s.food_idx] - head).T, s.target_dir)
+            s.target_dir = np.where(s.chasing, fpos[:, s.food_idx] - head, s.target_dir)
 
     def fear(self, s: School, step: int, t: float, near: np.ndarray, away: np.ndarray
              ) -> None:
         """Startle and flight: a fish near a predator is afraid (fear 1, decaying after);
-        a new fright forces a burst at this step; fleeing overrides the chase."""
+        a new fright forces a burst at this step; fleeing overrides the chase. ``away``
+        (3, n) points off the nearest predator."""
         onset = near & (s.fear < 0.5)
         copyto(s.fear, np.where(near, 1.0, s.fear * self.calm_decay))
         if onset.any():
@@ -64,7 +66,7 @@ class Memory:
             s.burst |= onset
         fleeing = s.fear > FLEEING
         s.chasing = s.chasing & ~fleeing
-        flee = unit(away, axis=1).T + (s.wall_until > t) * unit(s.wall_dir)
+        flee = unit(away) + (s.wall_until > t) * unit(s.wall_dir)
         s.mode |= fleeing
         s.target_dir = np.where(fleeing, flee, s.target_dir)
 

@@ -211,9 +211,9 @@ class Senses:
             return False
         alive = s.alive
         self.fpos = fpos = self.food.at(t)
-        self.head = head = (s.pos + s.fwd * self.half_len).T
-        self.rel = rel = fpos[None, :, :] - head[:, None, :]
-        self.fd = fd = np.linalg.norm(rel, axis=2)  # (n, m)
+        self.head = head = s.pos + s.fwd * self.half_len
+        self.rel = rel = fpos[:, None, :] - head[:, :, None]  # (3, n, m)
+        self.fd = fd = np.linalg.norm(rel, axis=0)  # (n, m)
         eat = (fd < self.P.senses.eat_distance[:, None]) & alive[None, :]
         if eat.any():
             for j in np.flatnonzero(eat.any(axis=0)):
@@ -225,7 +225,7 @@ class Senses:
     def food_seen(self, s: School) -> tuple[np.ndarray, np.ndarray]:
         """Fish that see an item (in range and field of view) and the nearest one seen."""
         rel, fd = self.rel, self.fd
-        cosang = np.einsum("nmk,kn->nm", rel, s.fwd) / maximum(fd, 1e-12)
+        cosang = np.einsum("knm,kn->nm", rel, s.fwd) / maximum(fd, 1e-12)
         vis = (s.alive[None, :] & (fd < self.view[:, None])
                & (self.see_all[:, None] | (cosang > self.cos_half_fov[:, None])))
         sees_food = vis.any(axis=1)
@@ -233,12 +233,12 @@ class Senses:
         return sees_food, nearest
 
     def predator_near(self, s: School, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Fish within startle distance of the nearest predator, and the way away (n, 3)."""
-        away = s.pos.T[:, None, :] - self.predator.at(t)[None, :, :]
-        pd = np.linalg.norm(away, axis=2)
+        """Fish within startle distance of the nearest predator, and the way away (3, n)."""
+        away = s.pos[:, :, None] - self.predator.at(t)[:, None, :]  # (3, n, predators)
+        pd = np.linalg.norm(away, axis=0)
         k = np.argmin(pd, axis=1)
         near = pd[self.rows, k] < self.P.startle.distance
-        return near, away[self.rows, k]
+        return near, away[:, self.rows, k]
 
     def look_around(self, s: School, step: int) -> None:
         """Every reaction time: the steer past the bodies ahead (C3-C5) into the state,
@@ -306,7 +306,7 @@ class Senses:
         if self.schooling:
             bias += self.school(s, step)
         if self.goal_on:  # a fish heading for its goal leaves its habitat's places
-            to_goal = self.goal.at(t)[0][:, None] - s.pos
+            to_goal = self.goal.at(t)[:, :1] - s.pos
             far = np.sqrt((to_goal * to_goal).sum(axis=0)) > P.goal.radius
             if self.place_bias is not None:
                 bias -= (far * (P.goal.weight > 0)) * self.place_bias

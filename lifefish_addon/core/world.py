@@ -146,9 +146,10 @@ def clamp_round(local: np.ndarray, r_lim, z_lim) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Points:
-    """Points, optionally moving: ``positions[k]`` at ``times[k]`` (linear between).
+    """Points, optionally moving: ``positions[k]`` (M, 3) at ``times[k]`` (linear between).
 
-    Used for food, predators and goals.
+    Used for food, predators and goals. ``at`` gives them as (3, M) columns, the
+    simulation's layout.
     """
 
     times: np.ndarray
@@ -167,21 +168,22 @@ class Points:
             raise ParamError("points: times must increase")
         object.__setattr__(self, "times", t)
         object.__setattr__(self, "positions", pos)
+        object.__setattr__(self, "_columns", np.ascontiguousarray(pos.transpose(0, 2, 1)))
 
     @property
     def count(self) -> int:
         return self.positions.shape[1]
 
     def at(self, t: float) -> np.ndarray:
-        """Positions (M, 3) at time t."""
-        ts = self.times
+        """Positions (3, M) at time t, one column per point."""
+        ts, cols = self.times, self._columns
         if t <= ts[0] or len(ts) == 1:
-            return self.positions[0]
+            return cols[0]
         if t >= ts[-1]:
-            return self.positions[-1]
+            return cols[-1]
         k = int(np.searchsorted(ts, t, side="right")) - 1
         w = (t - ts[k]) / (ts[k + 1] - ts[k])
-        return self.positions[k] * (1 - w) + self.positions[k + 1] * w
+        return cols[k] * (1 - w) + cols[k + 1] * w
 
 
 Food = Points

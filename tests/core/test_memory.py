@@ -45,7 +45,7 @@ def test_a_wall_seen_is_the_target_for_the_memory_time_then_the_fish_swims_free(
 
 def test_a_food_item_seen_is_chased_while_remembered_and_there():
     memory, s, _ = _remembering(n=2)
-    fpos, head = np.array([[0.1, 0.0, 0.0]]), np.zeros((2, 3))
+    fpos, head = np.array([[0.1], [0.0], [0.0]]), np.zeros((3, 2))  # (3, m), (3, n)
     memory.look_at(0.0)
     memory.wall_mode(s)
     memory.food(s, 0.0, np.array([True, False]), np.zeros(2, np.int64), fpos, head)
@@ -63,7 +63,7 @@ def test_a_food_item_seen_is_chased_while_remembered_and_there():
 def test_fear_starts_a_burst_now_and_decays_to_one_over_e_in_the_calm_time():
     memory, s, fp = _remembering(n=2, distance=0.1, calm_time=2.0)
     s.next_decision[:] = 99
-    away = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    away = np.array([[1.0, 1.0], [0.0, 0.0], [0.0, 0.0]])  # (3, n): both away along +x
     memory.fear(s, 7, 0.0, np.array([True, False]), away)
     assert s.fear.tolist() == [1.0, 0.0]
     assert s.burst.tolist() == [True, False] and s.next_decision.tolist() == [7, 99]
@@ -96,7 +96,7 @@ def test_startle_flight_then_calm():
     assert during > 1.3 * before
     assert after < 0.8 * during
     assert res.extra["fear"][25 * fps:, startled].max() < 0.05  # calmed down
-    ppos = np.array([Points(times, path).at(t)[0] for t in res.time])
+    ppos = np.array([Points(times, path).at(t)[:, 0] for t in res.time])
     dist = np.linalg.norm(res.position[:, startled] - ppos[:, None], axis=2)
     # Fish move away: distance rises during the flight, from its value at the startle.
     # Judged on the school (about 10 startled fish), not on a share of them: a 70% share

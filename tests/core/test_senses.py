@@ -73,7 +73,7 @@ def test_a_predator_within_the_startle_distance_is_near_and_the_way_away_points_
     assert sn.startle_on
     near, away = sn.predator_near(s, 0.0)
     assert near.tolist() == [True, True, False]
-    np.testing.assert_allclose(away[:2], [[0.05, 0, 0], [0, -0.09, 0]], atol=1e-15)
+    np.testing.assert_allclose(away[:, :2].T, [[0.05, 0, 0], [0, -0.09, 0]], atol=1e-15)
 
 
 def test_food_in_view_is_reached_and_eaten():

@@ -43,9 +43,9 @@ def test_cylinder_tank_is_checked_and_knows_inside():
 
 def test_points_move_linearly_between_their_times_and_hold_outside_them():
     p = Points(np.array([0.0, 2.0]), np.array([[[0.0, 0.0, 0.0]], [[2.0, -1.0, 0.5]]]))
-    np.testing.assert_allclose(p.at(0.5), [[0.5, -0.25, 0.125]], atol=1e-15)
-    np.testing.assert_allclose(p.at(-1.0), [[0.0, 0.0, 0.0]])
-    np.testing.assert_allclose(p.at(9.0), [[2.0, -1.0, 0.5]])
+    np.testing.assert_allclose(p.at(0.5), [[0.5], [-0.25], [0.125]], atol=1e-15)  # (3, M)
+    np.testing.assert_allclose(p.at(-1.0), [[0.0], [0.0], [0.0]])
+    np.testing.assert_allclose(p.at(9.0), [[2.0], [-1.0], [0.5]])
     assert p.count == 1
     with pytest.raises(ParamError, match="times must increase"):
         Points(np.array([1.0, 1.0]), np.zeros((2, 1, 3)))
