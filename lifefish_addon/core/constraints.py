@@ -36,7 +36,7 @@ class Constraints:
         half = tank.size / 2.0
         self.R, self.RT, self.aligned = tank.rotation, tank.inverse, tank.aligned
         self.c3 = np.ascontiguousarray(np.broadcast_to(tank.matrix[:3, 3][:, None], (3, n)))
-        self.lim3 = np.ascontiguousarray((half[None, :] - margin[:, None]).T)  # (3, n)
+        self.lim3 = np.ascontiguousarray(half[:, None] - margin)  # (3, n)
         self.neg_lim3 = -self.lim3
         self.min_sep = P.schooling.min_distance * P.fin.body_length * (P.schooling.separation > 0)
         self.separating = schooling and bool(np.any(self.min_sep > 0))

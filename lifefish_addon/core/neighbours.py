@@ -12,7 +12,7 @@ import numpy as np
 # itself: each pair of distinct cells is visited once.
 _HALF = np.array([(x, y, z) for x in (-1, 0, 1) for y in (-1, 0, 1) for z in (-1, 0, 1)
                   if (x, y, z) > (0, 0, 0)], dtype=np.int64)
-_OFFSETS = np.concatenate([np.zeros((1, 3), np.int64), _HALF])
+_OFFSETS = np.concatenate([np.zeros((1, 3), np.int64), _HALF]).T.copy()  # (3, 14)
 
 
 def close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]:
@@ -30,7 +30,7 @@ def close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]
     key = (cell[0] * dims[1] + cell[1]) * dims[2] + cell[2]
     order = np.argsort(key, kind="stable")
     occupied, first_of, size = np.unique(key[order], return_index=True, return_counts=True)
-    near = cell[:, None, :] + _OFFSETS.T[:, :, None]  # (3, 14, n)
+    near = cell[:, None, :] + _OFFSETS[:, :, None]  # (3, 14, n)
     valid = np.all((near >= 0) & (near < dims[:, None, None]), axis=0)
     near_key = (near[0] * dims[1] + near[1]) * dims[2] + near[2]
     slot = np.minimum(np.searchsorted(occupied, near_key), len(occupied) - 1)
@@ -38,7 +38,7 @@ def close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]
     count = np.where(found, size[slot], 0).ravel()
     start = first_of[slot].ravel()
     total = int(count.sum())
-    i = np.repeat(np.tile(np.arange(n), len(_OFFSETS)), count)
+    i = np.repeat(np.tile(np.arange(n), _OFFSETS.shape[1]), count)
     j = order[np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)]
     same_cell = np.arange(total) < int(count[:n].sum())  # offset (0, 0, 0) comes first
     keep = (i != j) & ((((pos[:, j] - pos[:, i]) ** 2).sum(axis=0)) < radius * radius)

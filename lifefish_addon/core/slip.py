@@ -54,7 +54,7 @@ def follow(fwd: np.ndarray, motion: np.ndarray, least: np.ndarray, cos_max: np.n
     norm = np.sqrt(np.einsum("ij,ij->j", side, side))
     back = norm < 1e-9  # f exactly against the motion: turn about the vertical
     if back.any():
-        across = np.cross(u[:, back].T, _UP).T
+        across = np.cross(u[:, back], _UP, axisa=0, axisc=0)
         flat = np.einsum("ij,ij->j", across, across) < 1e-18
         across[:, flat] = np.array([[0.0], [1.0], [0.0]])
         side[:, back] = across
