@@ -90,7 +90,7 @@ def social_topological(pos: np.ndarray, fwd: np.ndarray, P: Traits, cos_half_fov
     """
     valid = picked >= 0
     j = np.where(valid, picked, 0)
-    rel = pos[:, j] - pos[:, :, None]  # p_j - p_i, (3, n, k)
+    rel = pos.take(j, 1) - pos[:, :, None]  # p_j - p_i, (3, n, k)
     d = np.sqrt(np.maximum(np.einsum("cnk,cnk->nk", rel, rel), 1e-24))
     seen = valid & (d < P.schooling.neighbour_range[:, None])
     seen &= see_all[:, None] | (np.einsum("cnk,cn->nk", rel, fwd) / d > cos_half_fov[:, None])
@@ -98,7 +98,7 @@ def social_topological(pos: np.ndarray, fwd: np.ndarray, P: Traits, cos_half_fov
     has = count > 0
     w = seen / np.maximum(count, 1)[:, None]
     centre = np.einsum("nk,cnk->cn", w, rel)
-    heading = np.einsum("nk,cnk->cn", w, fwd[:, j])
+    heading = np.einsum("nk,cnk->cn", w, fwd.take(j, 1))
     near_close = 2.0 * P.schooling.min_distance * P.fin.body_length
     c = (seen & (d < near_close[:, None])) / (d * d)
     away = -np.einsum("nk,cnk->cn", c, rel)
@@ -111,11 +111,11 @@ def _away(pos, fwd, P, cos_half_fov, see_all, near_close) -> np.ndarray:
     """-sum_j (p_j - p_i) / d_ij^2 over the seen neighbours closer than ``near_close``."""
     n = pos.shape[1]
     i, j = close_pairs(pos, float(near_close.max()))
-    rel = pos[:, j] - pos[:, i]
+    rel = pos.take(j, 1) - pos.take(i, 1)
     d = np.sqrt(np.maximum(np.einsum("ij,ij->j", rel, rel), 1e-24))
     ok = (d < near_close[i]) & (d < P.schooling.neighbour_range[i]) & (
-        see_all[i] | (np.einsum("ij,ij->j", rel, fwd[:, i]) / d > cos_half_fov[i]))
-    i, rel, d = i[ok], rel[:, ok], d[ok]
+        see_all[i] | (np.einsum("ij,ij->j", rel, fwd.take(i, 1)) / d > cos_half_fov[i]))
+    i, rel, d = i[ok], rel.compress(ok, 1), d[ok]
     wgt = -1.0 / (d * d)
     return np.stack([np.bincount(i, weights=wgt * rel[k], minlength=n) for k in range(3)])
 
@@ -130,13 +130,13 @@ def separate(pos: np.ndarray, min_dist: np.ndarray) -> tuple[np.ndarray, np.ndar
         i, j = close_pairs(pos, float(min_dist.max()))
     else:
         i, j = (a.ravel() for a in np.nonzero(~np.eye(n, dtype=bool)))
-    rel = pos[:, i] - pos[:, j]  # p_i - p_j
+    rel = pos.take(i, 1) - pos.take(j, 1)  # p_i - p_j
     d = np.linalg.norm(rel, axis=0)
     need = np.maximum(min_dist[i], min_dist[j])
     hit = d < need
     if not hit.any():
         return pos, np.zeros(n, dtype=bool)
-    i, j, rel, d = i[hit], j[hit], rel[:, hit], d[hit]
+    i, j, rel, d = i[hit], j[hit], rel.compress(hit, 1), d[hit]
     deficit = need[hit] - d
     # Coincident fish: separate along a fixed axis so the result stays deterministic.
     dirs = np.where(d > 1e-12, rel / np.maximum(d, 1e-12),

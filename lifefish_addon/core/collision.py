@@ -46,6 +46,8 @@ try:  # np.einsum without its Python wrapper, which only passes the call on to i
 except ImportError:  # numpy 1.x
     from numpy.core.multiarray import c_einsum as _einsum
 
+# Columns are gathered with ``take`` and ``compress`` along axis 1, several times faster
+# than ``a[:, i]`` and ``a[:, mask]`` (measured; the same values).
 _EPS = 1e-12
 _UP = np.array([0.0, 0.0, 1.0])
 _X = np.array([1.0, 0.0, 0.0])
@@ -126,7 +128,7 @@ def segment_distance(p1: np.ndarray, q1: np.ndarray, p2: np.ndarray, q2: np.ndar
 def gaps(a: np.ndarray, b: np.ndarray, r: np.ndarray, i: np.ndarray, j: np.ndarray
          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Surface gap g (m,) and closest axis points c_i, c_j (3, m) of the pairs (C2)."""
-    d, ci, cj = segment_distance(a[:, i], b[:, i], a[:, j], b[:, j])
+    d, ci, cj = segment_distance(a.take(i, 1), b.take(i, 1), a.take(j, 1), b.take(j, 1))
     return d - r[i] - r[j], ci, cj
 
 
@@ -176,18 +178,19 @@ def avoidance(pos: np.ndarray, fwd: np.ndarray, speed: np.ndarray, length: np.nd
     a, b, r = capsules(pos, fwd, length, thickness)
     i, j = _maybe_ahead(pos, fwd, i, j, 0.5 * length - r, cos_view, r, reach)
     g, ci, cj = gaps(a, b, r, i, j)
-    to_j = cj - pos[:, i]
-    ahead = _dot(to_j, fwd[:, i]) > cos_view[i] * np.sqrt(_dot(to_j, to_j))
+    fwd_i = fwd.take(i, 1)
+    to_j = cj - pos.take(i, 1)
+    ahead = _dot(to_j, fwd_i) > cos_view[i] * np.sqrt(_dot(to_j, to_j))
     vel = speed * fwd
-    rel = vel[:, i] - vel[:, j]
+    rel = vel.take(i, 1) - vel.take(j, 1)
     e = ci - cj
     closing = _dot(e, rel) < 0.0
     seen = ahead & (g < reach[i]) & (closing | (g <= 0.0))
-    i, j, g, e, rel = i[seen], j[seen], g[seen], e[:, seen], rel[:, seen]
+    i, j, g, e, rel = i[seen], j[seen], g[seen], e.compress(seen, 1), rel.compress(seen, 1)
     if len(i) == 0:
         return direction, weight
     moving = _dot(rel, rel) > _EPS
-    u = np.where(moving, _unit(rel), fwd[:, i])
+    u = np.where(moving, _unit(rel), fwd_i.compress(seen, 1))
     side = e - _dot(e, u) * u
     dead_centre = _dot(side, side) < (1e-6 * length[i]) ** 2
     side = _unit(side)
@@ -216,12 +219,13 @@ def _maybe_ahead(pos: np.ndarray, fwd: np.ndarray, i: np.ndarray, j: np.ndarray,
     closer than reach_i + |h_i| + r_i + |h_j| + r_j. The pairs failing either are
     dropped before the (costlier) closest points.
     """
-    rel = pos[:, j] - pos[:, i]
+    fwd_i = fwd.take(i, 1)
+    rel = pos.take(j, 1) - pos.take(i, 1)
     c = cos_view[i]
     d = np.sqrt(_dot(rel, rel))
     bound = c * d - half_axis[j] * (1.0 + c) - 1e-12
     ball = np.abs(half_axis) + r
-    keep = (_dot(rel, fwd[:, i]) > bound) & (d < (reach[i] + ball[i] + ball[j]) * (1.0 + 1e-9))
+    keep = (_dot(rel, fwd_i) > bound) & (d < (reach[i] + ball[i] + ball[j]) * (1.0 + 1e-9))
     return i[keep], j[keep]
 
 
@@ -250,14 +254,14 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
     reach2 = None if pairs is None else (0.5 * (length[pairs[0]] + length[pairs[1]])) ** 2
     for it in range(iterations):
         i, j = pair_list(pos, 0.0, length) if pairs is None else pairs
-        rel = pos[:, i] - pos[:, j]
+        rel = pos.take(i, 1) - pos.take(j, 1)
         near = _dot(rel, rel) < ((0.5 * (length[i] + length[j])) ** 2 if reach2 is None
                                  else reach2)
         if not near.any():
             break
         i, j = i[near], j[near]
         a, b = pos - h, pos + h  # the capsules (C1)
-        may = _may_touch(rel[:, near], fwd, 0.5 * length - r, r, i, j)
+        may = _may_touch(rel.compress(near, 1), fwd, 0.5 * length - r, r, i, j)
         if not may.any():
             break
         i, j = i[may], j[may]
@@ -265,7 +269,7 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
         hit = g < 0.0
         if not hit.any():
             break
-        i, j, e = i[hit], j[hit], ci[:, hit] - cj[:, hit]
+        i, j, e = i[hit], j[hit], ci.compress(hit, 1) - cj.compress(hit, 1)
         deficit = skin * (r[i] + r[j]) - g[hit]
         if it == 0:
             hits = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
@@ -286,8 +290,8 @@ def _may_touch(rel: np.ndarray, fwd: np.ndarray, half_axis: np.ndarray, r: np.nd
     and need no closest points. Compared times |rel|, without a division.
     """
     d2 = _dot(rel, rel)
-    bound = (d2 - np.abs(half_axis[i] * _dot(fwd[:, i], rel))
-             - np.abs(half_axis[j] * _dot(fwd[:, j], rel)))
+    bound = (d2 - np.abs(half_axis[i] * _dot(fwd.take(i, 1), rel))
+             - np.abs(half_axis[j] * _dot(fwd.take(j, 1), rel)))
     return bound <= (1.0 + 1e-6) * (r[i] + r[j]) * np.sqrt(d2) + 1e-15
 
 
@@ -318,7 +322,7 @@ def closing_share(vel: np.ndarray, i: np.ndarray, j: np.ndarray, e: np.ndarray
     pushing it aside; two fish that drift together share alike.
     """
     u = _unit(e)
-    vi, vj = vel[:, i], vel[:, j]
+    vi, vj = vel.take(i, 1), vel.take(j, 1)
     ki = np.maximum(-_dot(vi, u), 0.0)
     kj = np.maximum(_dot(vj, u), 0.0)
     q = SHARE_FLOOR * 0.5 * (np.sqrt(_dot(vi, vi)) + np.sqrt(_dot(vj, vj)))
@@ -338,9 +342,10 @@ def _pushes(i: np.ndarray, j: np.ndarray, deficit: np.ndarray, e: np.ndarray,
     flat = _dot(e, e) < (1e-9 * length[i]) ** 2
     d = _unit(e)
     if flat.any():  # crossing axes (rare): the fallback directions only then
-        cross = np.cross(fwd[:, i], fwd[:, j], axis=0)
+        fwd_i = fwd.take(i, 1)
+        cross = np.cross(fwd_i, fwd.take(j, 1), axis=0)
         parallel = _dot(cross, cross) < 1e-12
-        fallback = np.where(parallel, _perpendicular(fwd[:, i]), _unit(cross))
+        fallback = np.where(parallel, _perpendicular(fwd_i), _unit(cross))
         d = np.where(flat, fallback, d)
     step_i, step_j = share * deficit, (1.0 - share) * deficit
     both = np.concatenate([i, j])

@@ -41,7 +41,7 @@ def close_pairs(pos: np.ndarray, radius: float) -> tuple[np.ndarray, np.ndarray]
     i = np.repeat(np.tile(np.arange(n), _OFFSETS.shape[1]), count)
     j = order[np.repeat(start - (np.cumsum(count) - count), count) + np.arange(total)]
     same_cell = np.arange(total) < int(count[:n].sum())  # offset (0, 0, 0) comes first
-    keep = (i != j) & ((((pos[:, j] - pos[:, i]) ** 2).sum(axis=0)) < radius * radius)
+    keep = (i != j) & ((((pos.take(j, 1) - pos.take(i, 1)) ** 2).sum(axis=0)) < radius * radius)
     i, j, same_cell = i[keep], j[keep], same_cell[keep]
     other = ~same_cell  # pairs across cells were found one way round: add the mirror
     return np.concatenate([i, j[other]]), np.concatenate([j, i[other]])
@@ -84,7 +84,7 @@ def _grid(pos: np.ndarray, h: float, per_cell: float) -> dict:
             break
         h *= (per_cell / seen) ** (1.0 / 3.0)
     xyz = np.full((3, n + 1), np.inf)
-    xyz[:, :-1] = pos[:, order]
+    xyz[:, :-1] = pos.take(order, 1)
     return {"h": h, "cell": cell, "dims": dims, "key": key, "occupied": occupied,
             "first": first, "size": size, "xyz": xyz, "order": np.append(order, -1),
             "inner": (pos - lo) / h - cell}

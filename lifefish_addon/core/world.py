@@ -233,7 +233,7 @@ class SdfGrid:
         both = np.stack([1.0 - f, f], axis=2)  # (axis, n, 0 or 1)
         w = both[0][:, _CORNERS[:, 0]] * both[1][:, _CORNERS[:, 1]] * both[2][:, _CORNERS[:, 2]]
         d = np.einsum("nc,nc->n", w, v.reshape(-1)[idx])
-        grad = np.einsum("nc,knc->kn", w, self.grad.reshape(3, -1)[:, idx])
+        grad = np.einsum("nc,knc->kn", w, self.grad.reshape(3, -1).take(idx, 1))
         grad /= np.maximum(np.linalg.norm(grad, axis=0), 1e-12)
         return d, grad
 
