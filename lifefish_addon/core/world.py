@@ -1,6 +1,10 @@
 """The world a school swims in: tank, moving points, obstacles, settings, and the result.
 
-Plain data types, checked when made; the layers read them and never change them.
+Plain data types, checked when made; the layers read them and never change them. What
+the step calls takes and gives the simulation's (3, n) columns, one per point
+(``Tank.clamp``, ``SdfGrid.sample``, ``Points.at``); the checks of the user's input
+(``Tank.inside``, ``Tank.to_local``) and the stored tables (``Points.positions``
+(K, M, 3), ``SimResult`` (T, N, ...)) keep rows.
 """
 
 from __future__ import annotations
