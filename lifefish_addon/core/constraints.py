@@ -36,7 +36,7 @@ class Constraints:
         half = tank.size / 2.0
         self.R, self.RT, self.aligned = tank.rotation, tank.inverse, tank.aligned
         self.c3 = np.ascontiguousarray(np.broadcast_to(tank.matrix[:3, 3][:, None], (3, n)))
-        self.lim3 = np.ascontiguousarray((half[None, :] - margin[:, None]).T)  # (3, n)
+        self.lim3 = np.ascontiguousarray(half[:, None] - margin)  # (3, n)
         self.neg_lim3 = -self.lim3
         self.min_sep = P.schooling.min_distance * P.fin.body_length * (P.schooling.separation > 0)
         self.separating = schooling and bool(np.any(self.min_sep > 0))
@@ -49,7 +49,6 @@ class Constraints:
         top = float((P.actuator.max_speed * np.maximum(P.startle.speed_boost, 1.0)).max())
         self.skin = SKIN_STEPS * top * float(config.dt)
         self.pairs, self.built = None, None
-        self.centre, self.lim = tank.matrix[:3, 3], self.lim3.T.copy()
         self.tank, self.round = tank, tank.round  # a cylinder: held radially and in height
         self.r_lim, self.z_lim = self.lim3[0].copy(), self.lim3[2].copy()
         alpha = P.collision.max_slip  # C7: the slip limit (radians), off at 0
@@ -82,17 +81,17 @@ class Constraints:
         if self.slipping:
             copyto(self.start, pos)
         if self.separating:
-            vel = (s.speed * s.fwd).T if self.slipping else None
-            moved, by_school = separate(pos.T, self.min_sep, vel)
-            pos[:] = moved.T
+            vel = s.speed * s.fwd if self.slipping else None
+            moved, by_school = separate(pos, self.min_sep, vel)
+            pos[:] = moved
             s.separated += by_school
             pushed |= by_school
         if self.obstacles is not None:
-            od, on = self.obstacles.sample(pos.T)
+            od, on = self.obstacles.sample(pos)
             inside = od < self.gap
             if inside.any():
                 s.contained += inside
-                pos += (maximum(self.gap - od, 0.0) * inside) * on.T
+                pos += (maximum(self.gap - od, 0.0) * inside) * on
                 pushed |= inside
         self.to_local(s)
         pushed |= self._hold_round(s) if self.round else self._hold_box(s)
@@ -144,10 +143,10 @@ class Constraints:
         if not near.any():
             return turned
         i, j = i[near], j[near]
-        p = s.pos.T
-        g_now = collision.gaps(*collision.capsules(p, s.fwd.T, self.length, self.thickness),
+        p = s.pos
+        g_now = collision.gaps(*collision.capsules(p, s.fwd, self.length, self.thickness),
                                i, j)[0]
-        a, b, r = collision.capsules(p, fwd.T, self.length, self.thickness)
+        a, b, r = collision.capsules(p, fwd, self.length, self.thickness)
         g_new = collision.gaps(a, b, r, i, j)[0]
         bad = (g_new < slip.SKIN * (r[i] + r[j])) & (g_new < g_now)
         if not bad.any():
@@ -189,30 +188,31 @@ class Constraints:
         return outside
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
-        """Positions (n, 3) clamped into the tank within each fish's margin."""
+        """Positions (3, n) clamped into the tank within each fish's margin."""
         if self.round:
-            return self.tank.clamp((p - self.centre) @ self.R, self.lim) @ self.RT + self.centre
+            return self.R @ self.tank.clamp(self.RT @ (p - self.c3), self.lim3) + self.c3
         if self.aligned:
-            return np.clip(p - self.centre, -self.lim, self.lim) + self.centre
-        return np.clip((p - self.centre) @ self.R, -self.lim, self.lim) @ self.RT + self.centre
+            return np.clip(p - self.c3, self.neg_lim3, self.lim3) + self.c3
+        return self.R @ np.clip(self.RT @ (p - self.c3), self.neg_lim3, self.lim3) + self.c3
 
     def resolve_bodies(self, s: School, first: bool = True,
                        turned: np.ndarray | None = None) -> np.ndarray:
         """C6: push intersecting bodies apart (inside the tank); which fish were. With
         C7 on, the skin is ``slip.SKIN`` and the ``first`` resolution of a step shares
-        each push by who closed the gap (C6b); the later ones, after turns, halve it."""
-        p = s.pos.T
+        each push by who closed the gap (C6b); the later ones, after the ``turned``
+        fish turned (C7), push those fish (half each where both turned)."""
+        p = s.pos
         if self.pairs is None or collision.list_stale(p, self.built, self.skin):
             self.pairs = collision.pair_list(p, self.skin, self.length)
             self.built = p.copy()
         if not len(self.pairs[0]):
             return np.zeros(s.n, dtype=bool)
-        vel = (s.speed * s.fwd).T if self.slipping and first else None
-        moved, hits = collision.resolve(p, s.fwd.T, self.length, self.thickness,
+        vel = s.speed * s.fwd if self.slipping and first else None
+        moved, hits = collision.resolve(p, s.fwd, self.length, self.thickness,
                                         pairs=self.pairs, inside=self._inside, vel=vel,
                                         skin=slip.SKIN if self.slipping else collision.SKIN,
                                         movers=turned)
         if moved is not p:
-            s.pos[:] = moved.T
+            s.pos[:] = moved
             self.to_local(s)
         return hits > 0

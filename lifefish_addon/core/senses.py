@@ -195,8 +195,7 @@ class Senses:
         Seen like walls: steer along the surface from the wall steer (or forward) and push
         away along the distance gradient.
         """
-        od, on = self.obstacles.sample(s.pos.T)
-        on = on.T
+        od, on = self.obstacles.sample(s.pos)
         into = -(s.fwd * on).sum(axis=0)
         seen_o = (od < self.obstacle_range) & (into > self.facing_min)
         if not seen_o.any():
@@ -212,9 +211,9 @@ class Senses:
             return False
         alive = s.alive
         self.fpos = fpos = self.food.at(t)
-        self.head = head = (s.pos + s.fwd * self.half_len).T
-        self.rel = rel = fpos[None, :, :] - head[:, None, :]
-        self.fd = fd = np.linalg.norm(rel, axis=2)  # (n, m)
+        self.head = head = s.pos + s.fwd * self.half_len
+        self.rel = rel = fpos[:, None, :] - head[:, :, None]  # (3, n, m)
+        self.fd = fd = np.linalg.norm(rel, axis=0)  # (n, m)
         eat = (fd < self.P.senses.eat_distance[:, None]) & alive[None, :]
         if eat.any():
             for j in np.flatnonzero(eat.any(axis=0)):
@@ -226,7 +225,7 @@ class Senses:
     def food_seen(self, s: School) -> tuple[np.ndarray, np.ndarray]:
         """Fish that see an item (in range and field of view) and the nearest one seen."""
         rel, fd = self.rel, self.fd
-        cosang = np.einsum("nmk,kn->nm", rel, s.fwd) / maximum(fd, 1e-12)
+        cosang = np.einsum("knm,kn->nm", rel, s.fwd) / maximum(fd, 1e-12)
         vis = (s.alive[None, :] & (fd < self.view[:, None])
                & (self.see_all[:, None] | (cosang > self.cos_half_fov[:, None])))
         sees_food = vis.any(axis=1)
@@ -234,12 +233,12 @@ class Senses:
         return sees_food, nearest
 
     def predator_near(self, s: School, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Fish within startle distance of the nearest predator, and the way away (n, 3)."""
-        away = s.pos.T[:, None, :] - self.predator.at(t)[None, :, :]
-        pd = np.linalg.norm(away, axis=2)
+        """Fish within startle distance of the nearest predator, and the way away (3, n)."""
+        away = s.pos[:, :, None] - self.predator.at(t)[:, None, :]  # (3, n, predators)
+        pd = np.linalg.norm(away, axis=0)
         k = np.argmin(pd, axis=1)
         near = pd[self.rows, k] < self.P.startle.distance
-        return near, away[self.rows, k]
+        return near, away[:, self.rows, k]
 
     def look_around(self, s: School, step: int) -> None:
         """Every reaction time: the steer past the bodies ahead (C3-C5) into the state,
@@ -247,14 +246,14 @@ class Senses:
         if step < self.next_look or not (self.avoid_on or self.habitat_on):
             return
         self.next_look = step + self.react_steps
-        P, pos, fwd = self.P, s.pos.T, s.fwd.T
+        P, pos, fwd = self.P, s.pos, s.fwd
         if self.avoid_on:
             pairs = self._school_pairs() if self.topo_on and bool(np.all(self.topo)) else None
             d, w = collision.avoidance(pos, fwd, s.speed, self.L, P.collision.thickness, self.reach,
                                        P.collision.avoidance, self.facing_min, pairs=pairs)
-            s.avoid_dir, s.avoid_w = (d.T.copy(), w) if w.any() else (None, None)
+            s.avoid_dir, s.avoid_w = (d, w) if w.any() else (None, None)
         if self.habitat_on:
-            bias = np.zeros((s.n, 3))
+            bias = np.zeros((3, s.n))
             for on, fn, args in (
                     (self.follow_on, habitat.wall_following,
                      (P.habitat.wall_distance, P.habitat.wall_weight, self.view)),
@@ -264,12 +263,12 @@ class Senses:
                      (P.habitat.bottom_affinity,))):
                 if on:
                     heading, weight = fn(self.tank, pos, fwd, self.L, *args)
-                    bias += weight[:, None] * heading
+                    bias += weight * heading
             if self.cover_on:
                 heading, weight = habitat.cover_affinity(self.obstacles, pos, fwd, self.L,
                                                          P.habitat.cover_affinity)
-                bias += weight[:, None] * heading
-            self.place_bias = np.ascontiguousarray(bias.T)
+                bias += weight * heading
+            self.place_bias = bias
 
     def _school_pairs(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The k nearest as ordered pairs (i, j), the bodies a schooling fish watches."""
@@ -279,10 +278,10 @@ class Senses:
         return i, self.picked[i, j]
 
     def school(self, s: School, step: int) -> np.ndarray:
-        """Separation, alignment and attraction (n, 3): every neighbour in range (metric
+        """Separation, alignment and attraction (3, n): every neighbour in range (metric
         rule) or the k nearest (topological rule, the set re-picked every repick time,
         their positions and headings read now)."""
-        P, pos, fwd = self.P, s.pos.T, s.fwd.T
+        P, pos, fwd = self.P, s.pos, s.fwd
         if not self.topo_on:
             return social_direction(pos, fwd, P, self.cos_half_fov, self.see_all)
         if self.picked is None or step >= self.next_pick:
@@ -293,7 +292,7 @@ class Senses:
         out = social_topological(pos, fwd, P, self.cos_half_fov, self.see_all, self.picked)
         if not np.all(self.topo):
             metric = social_direction(pos, fwd, P, self.cos_half_fov, self.see_all)
-            out = np.where(self.topo[:, None], out, metric)
+            out = np.where(self.topo, out, metric)
         return out
 
     def drift(self, s: School, t: float, step: int = 0) -> np.ndarray | None:
@@ -305,11 +304,11 @@ class Senses:
         P = self.P
         bias = np.zeros((3, s.n)) if self.place_bias is None else self.place_bias.copy()
         if self.schooling:
-            bias += self.school(s, step).T
+            bias += self.school(s, step)
         if self.goal_on:  # a fish heading for its goal leaves its habitat's places
-            to_goal = self.goal.at(t)[0][:, None] - s.pos
+            to_goal = self.goal.at(t)[:, :1] - s.pos
             far = np.sqrt((to_goal * to_goal).sum(axis=0)) > P.goal.radius
             if self.place_bias is not None:
                 bias -= (far * (P.goal.weight > 0)) * self.place_bias
-            bias += (P.goal.weight * far) * unit(to_goal, axis=0)
+            bias += (P.goal.weight * far) * unit(to_goal)
         return bias

@@ -1,6 +1,10 @@
 """The world a school swims in: tank, moving points, obstacles, settings, and the result.
 
-Plain data types, checked when made; the layers read them and never change them.
+Plain data types, checked when made; the layers read them and never change them. What
+the step calls takes and gives the simulation's (3, n) columns, one per point
+(``Tank.clamp``, ``SdfGrid.sample``, ``Points.at``); the checks of the user's input
+(``Tank.inside``, ``Tank.to_local``) and the stored tables (``Points.positions``
+(K, M, 3), ``SimResult`` (T, N, ...)) keep rows.
 """
 
 from __future__ import annotations
@@ -92,11 +96,11 @@ class Tank:
         return (r <= lim[:, 0]) & (np.abs(local[:, 2]) <= lim[:, 2])
 
     def clamp(self, local: np.ndarray, lim: np.ndarray) -> np.ndarray:
-        """Tank-frame points (n, 3) held within ``lim`` (n, 3) of the centre: per axis in
+        """Tank-frame points (3, n) held within ``lim`` (3, n) of the centre: per axis in
         a box; radially (lim x) and in height (lim z) in a cylinder."""
         if not self.round:
             return np.clip(local, -lim, lim)
-        return clamp_round(local, lim[:, 0], lim[:, 2])
+        return clamp_round(local, lim[0], lim[2])
 
     @classmethod
     def from_box(cls, matrix_world, local_min, local_max, shape: str = "box") -> Tank:
@@ -135,21 +139,21 @@ class Tank:
 
 
 def clamp_round(local: np.ndarray, r_lim, z_lim) -> np.ndarray:
-    """Points (n, 3) pulled radially within ``r_lim`` of the axis and within ``z_lim`` of
+    """Points (3, n) pulled radially within ``r_lim`` of the axis and within ``z_lim`` of
     mid-height (each (n,) or scalar)."""
     out = np.array(local, dtype=float)
-    r = np.hypot(out[:, 0], out[:, 1])
-    scale = np.where(r > r_lim, r_lim / np.maximum(r, 1e-300), 1.0)
-    out[:, :2] *= scale[:, None]
-    out[:, 2] = np.clip(out[:, 2], -z_lim, z_lim)
+    r = np.hypot(out[0], out[1])
+    out[:2] *= np.where(r > r_lim, r_lim / np.maximum(r, 1e-300), 1.0)
+    out[2] = np.clip(out[2], -z_lim, z_lim)
     return out
 
 
 @dataclass(frozen=True)
 class Points:
-    """Points, optionally moving: ``positions[k]`` at ``times[k]`` (linear between).
+    """Points, optionally moving: ``positions[k]`` (M, 3) at ``times[k]`` (linear between).
 
-    Used for food, predators and goals.
+    Used for food, predators and goals. ``at`` gives them as (3, M) columns, the
+    simulation's layout.
     """
 
     times: np.ndarray
@@ -168,21 +172,22 @@ class Points:
             raise ParamError("points: times must increase")
         object.__setattr__(self, "times", t)
         object.__setattr__(self, "positions", pos)
+        object.__setattr__(self, "_columns", np.ascontiguousarray(pos.transpose(0, 2, 1)))
 
     @property
     def count(self) -> int:
         return self.positions.shape[1]
 
     def at(self, t: float) -> np.ndarray:
-        """Positions (M, 3) at time t."""
-        ts = self.times
+        """Positions (3, M) at time t, one column per point."""
+        ts, cols = self.times, self._columns
         if t <= ts[0] or len(ts) == 1:
-            return self.positions[0]
+            return cols[0]
         if t >= ts[-1]:
-            return self.positions[-1]
+            return cols[-1]
         k = int(np.searchsorted(ts, t, side="right")) - 1
         w = (t - ts[k]) / (ts[k + 1] - ts[k])
-        return self.positions[k] * (1 - w) + self.positions[k + 1] * w
+        return cols[k] * (1 - w) + cols[k + 1] * w
 
 
 Food = Points
@@ -212,27 +217,28 @@ class SdfGrid:
             raise ParamError("obstacles: the distance grid must be finite")
         object.__setattr__(self, "origin", o)
         object.__setattr__(self, "values", v)
-        object.__setattr__(self, "grad", np.stack(np.gradient(v, float(self.spacing)), -1))
+        object.__setattr__(self, "grad", np.stack(np.gradient(v, float(self.spacing))))
 
     def sample(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Trilinear distance (n,) and unit gradient (n, 3) at world points (n, 3).
+        """Trilinear distance (n,) and unit gradient (3, n) at world points (3, n), one
+        column per point (the simulation's layout).
 
         The eight corners of every point's cell at once: one gather of values and
         gradients, weights as products of the per-axis fractions.
         """
         v = self.values
-        hi = np.array(v.shape) - 1
-        g = np.minimum(np.maximum((points - self.origin) / self.spacing, 0.0), hi)
+        hi = np.array(v.shape)[:, None] - 1
+        g = np.minimum(np.maximum((points - self.origin[:, None]) / self.spacing, 0.0), hi)
         i0 = np.minimum(g.astype(np.int64), hi - 1)  # floor, as g >= 0
         f = g - i0
         _, ny, nz = v.shape
-        idx = ((i0[:, 0] * ny + i0[:, 1]) * nz + i0[:, 2])[:, None] + (
+        idx = ((i0[0] * ny + i0[1]) * nz + i0[2])[:, None] + (
             (_CORNERS[:, 0] * ny + _CORNERS[:, 1]) * nz + _CORNERS[:, 2])[None, :]
-        both = np.stack([1.0 - f, f], axis=2)  # (n, axis, 0 or 1)
-        w = both[:, 0, _CORNERS[:, 0]] * both[:, 1, _CORNERS[:, 1]] * both[:, 2, _CORNERS[:, 2]]
+        both = np.stack([1.0 - f, f], axis=2)  # (axis, n, 0 or 1)
+        w = both[0][:, _CORNERS[:, 0]] * both[1][:, _CORNERS[:, 1]] * both[2][:, _CORNERS[:, 2]]
         d = np.einsum("nc,nc->n", w, v.reshape(-1)[idx])
-        grad = np.einsum("nc,nck->nk", w, self.grad.reshape(-1, 3)[idx])
-        grad /= np.maximum(np.linalg.norm(grad, axis=1), 1e-12)[:, None]
+        grad = np.einsum("nc,knc->kn", w, self.grad.reshape(3, -1).take(idx, 1))
+        grad /= np.maximum(np.linalg.norm(grad, axis=0), 1e-12)
         return d, grad
 
 
