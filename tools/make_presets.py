@@ -90,12 +90,14 @@ PRESETS = {
         "standard length). A tight school: separation, alignment and attraction on. "
         f"Cruising 1-3 body lengths/s, bursts near 10 BL/s, small characins. {VIDELER}. "
         "A mid-level swimmer (Wikipedia, Neon tetra: 'mid-level feeders'), so a depth "
-        "band round the middle of the tank; slender (capsule 0.18 BL thick). Each fish "
+        "band round the middle of the tank; brakes for the glass (it does not ram it); "
+        "slender (capsule 0.18 BL thick). Each fish "
         "heeds its 7 nearest neighbours (topological rule, Ballerini et al. 2008).",
         **BURST, accelerate={"force": 0.0004, "mass": 0.0005, "a_theta": 8.0, "a_phi": 30.0},
         actuator={"max_speed": 0.15, "max_angular_speed": 8.0, "ramp_time": RAMP},
         collision=body(0.18),
-        habitat={"depth_centre": 0.5, "depth_width": 0.5, "depth_weight": 0.5},
+        habitat={"depth_centre": 0.5, "depth_width": 0.5, "depth_weight": 0.5,
+                 "wall_brake": 0.8},
         fin={"body_length": 0.03, "stride": 0.6},
         senses={"view_range": 0.08, "eat_distance": 0.008},
         schooling={"separation": 1.0, "alignment": 1.0, "attraction": 0.8,

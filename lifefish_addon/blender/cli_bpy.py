@@ -165,8 +165,10 @@ def _engine_tag(name: str) -> str:
 
 def _engine(scene, tag: str, samples: int, fast: bool = False) -> None:
     """Engine and samples; ``fast``: OIDN without denoising its albedo and normal inputs
-    (half the time per frame at one sample, a little softer). Cycles renders every frame
-    with the same seed, so what does not move keeps its noise (no shimmer in a clip)."""
+    (half the time per frame at one sample, a little softer; OIDN's own fast quality
+    loses the fish's eyes: 18 of 31 seen against 33 of 33).
+    Cycles renders every frame with the same seed, so what does not move keeps its
+    noise (no shimmer in a clip)."""
     if tag == "cycles":
         scene.render.engine = "CYCLES"
         scene.cycles.device = "CPU"

@@ -5,11 +5,12 @@ Paper frame to body frame: its force components map as forward = z, up = y, righ
 The force direction is (theta, phi) about 90 degrees (eqs. 3-4): theta = 90 + posture
 bias + R(a_theta) + aim, phi = 90 + R(a_phi) + aim, each within 90 +- 89 degrees.
 
-Beyond the paper: the thrust and drag on the speed ramp between modules (``ramps.py``,
-R1-R2), a fish steers past the bodies ahead last (``collision.py``, C3-C5), and near the
-glass it swims toward it no faster than it can stop (``habitat.py``, H4).
+Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``), the
+thrust and drag on the speed ramp between modules (``ramps.py``, R1-R2), a fish steers
+past the bodies ahead last (``collision.py``, C3-C5), and near the glass it swims toward
+it no faster than it can stop (``habitat.py``, H4).
 
-Equation codes (R, C, H): docs/MODEL.md#equation-codes.
+Equation codes (R, T, C, H): docs/MODEL.md#equation-codes.
 """
 
 from __future__ import annotations
@@ -284,7 +285,6 @@ class Actuator:
         self.dw_yaw[:] = sin_theta_f * self.cos_phi * self.g_yaw  # eqs. 5, 9, 11
         g_speed = np.where(self.pulse_time > 0, env * self.gain_v, self.g_speed)
         self.d_speed[:] = self.sin_theta * f_now * self.sin_phi * g_speed  # eqs. 7, 8, 10
-        self.settle()
         s.speed += self.d_speed
         s.w += self.d_w
 
@@ -295,7 +295,9 @@ class Actuator:
         that zeroes them is |dw| = |angle| / (S (lead + dt)); each of this step's
         changes (yaw from phi, pitch from theta) is held within it. Fish that aimed at
         nothing (S = 0) keep theirs: their drift has no settled rate. Without it a
-        strong thrust swings the head from side to side every step (Euler overshoot)."""
+        strong thrust swings the head from side to side every step (Euler overshoot).
+        Continuous thrust only: a pulse (R3, ``pulsed``) is an impulse of a few steps,
+        whose turn the settled rate would all but cancel."""
         aimed = self.aimed
         if not count_nonzero(aimed):
             return

@@ -121,11 +121,13 @@ def _away(pos, fwd, P, cos_half_fov, see_all, near_close) -> np.ndarray:
     return np.stack([np.bincount(i, weights=wgt * rel[k], minlength=n) for k in range(3)])
 
 
-def separate(pos: np.ndarray, min_dist: np.ndarray, vel: np.ndarray | None = None
-             ) -> tuple[np.ndarray, np.ndarray]:
+def separate(pos: np.ndarray, min_dist: np.ndarray, vel: np.ndarray | None = None,
+             most: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Push apart every pair closer than the larger of their minimum distances: half
     the deficit each, or with ``vel`` (3, n) shared by who closed the gap (C6b, as the
-    bodies' push: the fish that swam in is pushed back).
+    bodies' push: the fish that swam in is pushed back). ``most`` (n,): the longest push
+    a fish takes in one call (the rest waits for the next step; the bodies' own
+    constraint, C6, is not limited).
 
     Returns the new positions (3, n) and, per fish, whether it was pushed.
     """
@@ -151,5 +153,8 @@ def separate(pos: np.ndarray, min_dist: np.ndarray, vel: np.ndarray | None = Non
     k = np.bincount(i, minlength=n)
     push = np.stack([np.bincount(i, weights=share * deficit * dirs[c], minlength=n)
                      for c in range(3)]) / np.sqrt(np.maximum(k, 1))
+    if most is not None:
+        size = np.sqrt(np.einsum("ij,ij->j", push, push))
+        push *= np.minimum(1.0, most / np.maximum(size, 1e-300))
     return pos + push, k > 0
 

@@ -19,16 +19,16 @@ cheaper), so the cost grows with the school, not its square. The equations:
 - C5, urgency w_ij = (1 - g_ij / reach_i)^2 in [0, 1]; the steering is
   D_i = unit(f_i + sum_j w_ij s_ij) (toward the freer side: bodies on both sides
   cancel), with weight min(1, gain_i max_j w_ij).
-- C6, the hard constraint, like the tank's: each intersecting pair (g < 0) is pushed
-  apart along c_i - c_j, half each, to the gap SKIN (r_i + r_j) (a skin, so that a
-  resolved pair neither touches again at the next step nor in the output frames
-  interpolated between two steps); a fish in several overlaps
-  moves by the sum, and the pass repeats until no body intersects another (at most
-  ``iterations`` passes).
+- C6, the hard constraint, like the tank's: each pair closer than the skin gap
+  SKIN (r_i + r_j) is pushed apart along c_i - c_j, half each, to that gap. The skin is
+  the contact (a resolved pair touches neither at the next step nor in the output
+  frames interpolated between two steps), so a pair is pushed only by what it closed
+  in the step; a fish in several contacts moves by the sum, and the pass repeats until
+  no pair is closer (at most ``iterations`` passes).
 - C6b, with C7 on (``slip.py``): the push is shared by who closed the gap (the
   fish's velocities along c_i - c_j, ``closing_share``), so that a fish swimming into a
   slower one is pushed back rather than pushing it aside, and the skin is
-  ``slip.SKIN``.
+  ``slip.SKIN``; after C7's turns the turned fish take the push (``movers``).
 
 Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
@@ -53,6 +53,8 @@ _UP = np.array([0.0, 0.0, 1.0])
 _X = np.array([1.0, 0.0, 0.0])
 SKIN = 0.3  # gap left between pushed-apart bodies, as a share of r_i + r_j (C6); it
 # also covers the output frames interpolated between two resolved steps
+TOUCH = 1e-6  # a pair within this share of r_i + r_j of the skin gap is at it (C6): a
+# resolved pair, at the gap up to rounding, is not pushed again
 SHARE_FLOOR = 0.1  # share of the mean speed that splits a push when neither fish
 # closes the gap (C6b)
 GRID_ABOVE = 64  # smaller schools find candidate pairs from all pairs, not the grid
@@ -234,17 +236,20 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
             inside: Callable[[np.ndarray], np.ndarray] | None = None,
             vel: np.ndarray | None = None, skin: float = SKIN,
             movers: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Push intersecting bodies apart (C6): new positions (3, n), overlaps per fish (n,).
+    """Push bodies closer than the skin apart (C6): new positions (3, n), contacts per
+    fish (n,).
 
-    The count is each fish's number of intersecting bodies before the push (the uses
-    of the constraint); ``iterations`` passes resolve chains of overlaps. Positions
+    The count is each fish's number of bodies closer than the skin before the push (the
+    uses of the constraint); ``iterations`` passes resolve chains of overlaps. Positions
     without an overlap are returned unchanged (the same array when there is none).
     ``pairs`` (i < j), e.g. from ``pair_list``, replace the grid search while valid;
-    only pairs whose centres are closer than half their lengths summed are measured.
+    only pairs whose centres are closer than half their lengths summed plus the skin
+    gap (``_reach``) are measured.
     ``inside`` maps positions (3, n) back into the tank after every pass (the tank's
     containment), so that a push never leaves a fish outside it. ``vel`` (3, n), the
     fish's velocities, shares each push by who closed the gap (C6b); None: half each.
-    ``skin`` is the gap left, as a share of r_i + r_j.
+    ``skin`` is the gap kept, as a share of r_i + r_j; ``movers`` (n,) bool, the fish
+    that take the push (half each where both or neither are; replaces ``vel``).
     """
     n = pos.shape[1]
     hits = np.zeros(n, dtype=np.int64)
@@ -253,7 +258,7 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
     h, r = _half_axes(fwd, length, thickness)
     reach2 = None if pairs is None else _reach(length, r, skin, *pairs) ** 2
     for it in range(iterations):
-        i, j = pair_list(pos, 0.0, length) if pairs is None else pairs
+        i, j = pair_list(pos, 2.0 * skin * float(r.max()), length) if pairs is None else pairs
         rel = pos.take(i, 1) - pos.take(j, 1)
         near = _dot(rel, rel) < (_reach(length, r, skin, i, j) ** 2 if reach2 is None
                                  else reach2)
@@ -267,7 +272,7 @@ def resolve(pos: np.ndarray, fwd: np.ndarray, length: np.ndarray, thickness: np.
         i, j = i[may], j[may]
         g, ci, cj = gaps(a, b, r, i, j)
         deficit = skin * (r[i] + r[j]) - g
-        hit = deficit > 0.0
+        hit = deficit > TOUCH * (r[i] + r[j])
         if not hit.any():
             break
         i, j, e = i[hit], j[hit], ci.compress(hit, 1) - cj.compress(hit, 1)

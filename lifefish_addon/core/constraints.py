@@ -45,9 +45,12 @@ class Constraints:
         self.tmp3, self.out3 = np.empty((3, n)), np.empty((3, n), dtype=bool)
         self.length, self.thickness = P.fin.body_length, P.collision.thickness
         self.bodies = n > 1 and bool(np.any(self.thickness > 0))
-        # The list's skin: SKIN_STEPS steps at the top speed (raised by fear).
+        # The list's skin: SKIN_STEPS steps at the top speed (raised by fear); its reach
+        # adds the bodies' skin gap (C6: pairs that close to it are pushed).
         top = float((P.actuator.max_speed * np.maximum(P.startle.speed_boost, 1.0)).max())
         self.skin = SKIN_STEPS * top * float(config.dt)
+        body_skin = slip.SKIN if bool(np.any(P.collision.max_slip > 0)) else collision.SKIN
+        self.reach = self.skin + body_skin * float((self.thickness * self.length).max())
         self.pairs, self.built = None, None
         self.tank, self.round = tank, tank.round  # a cylinder: held radially and in height
         self.r_lim, self.z_lim = self.lim3[0].copy(), self.lim3[2].copy()
@@ -81,8 +84,12 @@ class Constraints:
         if self.slipping:
             copyto(self.start, pos)
         if self.separating:
-            vel = s.speed * s.fwd if self.slipping else None
-            moved, by_school = separate(pos, self.min_sep, vel)
+            vel, most = None, None
+            if self.slipping:  # C6b, and the push held to what C7 can follow
+                vel = s.speed * s.fwd
+                most = self.dt * np.maximum(slip.PUSH_FLOOR * self.length,
+                                            slip.PUSH_SLANT * s.speed)
+            moved, by_school = separate(pos, self.min_sep, vel, most)
             pos[:] = moved
             s.separated += by_school
             pushed |= by_school
@@ -92,9 +99,11 @@ class Constraints:
             if inside.any():
                 s.contained += inside
                 pos += (maximum(self.gap - od, 0.0) * inside) * on
-                pushed |= inside
         self.to_local(s)
-        pushed |= self._hold_round(s) if self.round else self._hold_box(s)
+        if self.round:
+            self._hold_round(s)
+        else:
+            self._hold_box(s)
         hit = self.resolve_bodies(s) if self.bodies else None
         if hit is not None:
             pushed |= hit
@@ -110,10 +119,11 @@ class Constraints:
             s.collided += hit
 
     def _follow(self, s: School, pushed: np.ndarray) -> np.ndarray:
-        """C7: each fish a constraint pushed (``pushed``: a body, the minimum distance,
-        a rock or the glass) more than the slip limit off its axis turns toward its
-        realised motion (the swim plus all the pushes); which did. A fish nosing at the
-        glass or a rock barely moves (under ``slip.SLIP_SPEED``) and keeps its aim."""
+        """C7: each fish another fish pushed (``pushed``: a body or the minimum
+        distance) more than the slip limit off its axis turns toward its realised motion
+        (the swim plus all the pushes); which did. The glass and the rocks alone turn
+        no fish: one held against them by its own aim (fleeing into a corner, nosing at
+        food) would turn back and forth between the aim and the push, every step."""
         motion = s.pos - self.start
         motion += (s.speed * self.dt) * s.fwd
         fwd, turned = slip.follow(s.fwd, slip.reachable(motion, self.max_pitch),
@@ -148,7 +158,8 @@ class Constraints:
                                i, j)[0]
         a, b, r = collision.capsules(p, fwd, self.length, self.thickness)
         g_new = collision.gaps(a, b, r, i, j)[0]
-        bad = (g_new < slip.SKIN * (r[i] + r[j])) & (g_new < g_now)
+        tol = collision.TOUCH * (r[i] + r[j])  # rounding is no turn toward a body
+        bad = (g_new < slip.SKIN * (r[i] + r[j]) - tol) & (g_new < g_now - tol)
         if not bad.any():
             return turned
         keep = turned.copy()
@@ -156,9 +167,8 @@ class Constraints:
         keep[j[bad]] = False
         return keep
 
-    def _hold_box(self, s: School) -> np.ndarray | bool:
-        """Each fish outside the box (within its margin) clamped back, counted; which
-        were (False: none)."""
+    def _hold_box(self, s: School) -> None:
+        """Each fish outside the box (within its margin) clamped back, counted."""
         pos, local = s.pos, s.local
         absolute(local, out=self.tmp3)
         greater(self.tmp3, self.lim3, out=self.out3)
@@ -169,23 +179,20 @@ class Constraints:
             minimum(local, self.lim3, out=local)
             copyto(pos, local + self.c3 if self.aligned else self.R @ local + self.c3,
                       where=outside)
-            return outside
-        return False
 
-    def _hold_round(self, s: School) -> np.ndarray | bool:
+    def _hold_round(self, s: School) -> None:
         """Each fish outside the cylinder (within its margin) pulled back radially and
-        in height, counted; which were (False: none)."""
+        in height, counted."""
         local = s.local
         r = np.hypot(local[0], local[1])
         outside = (r > self.r_lim) | (np.abs(local[2]) > self.z_lim)
         if not outside.any():
-            return False
+            return
         s.contained += outside
         local[:2] *= np.where(r > self.r_lim, self.r_lim / np.maximum(r, 1e-300), 1.0)
         np.clip(local[2], -self.z_lim, self.z_lim, out=local[2])
         copyto(s.pos, local + self.c3 if self.aligned else self.R @ local + self.c3,
                where=outside)
-        return outside
 
     def _inside(self, p: np.ndarray) -> np.ndarray:
         """Positions (3, n) clamped into the tank within each fish's margin."""
@@ -203,7 +210,7 @@ class Constraints:
         fish turned (C7), push those fish (half each where both turned)."""
         p = s.pos
         if self.pairs is None or collision.list_stale(p, self.built, self.skin):
-            self.pairs = collision.pair_list(p, self.skin, self.length)
+            self.pairs = collision.pair_list(p, self.reach, self.length)
             self.built = p.copy()
         if not len(self.pairs[0]):
             return np.zeros(s.n, dtype=bool)

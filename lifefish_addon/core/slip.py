@@ -5,20 +5,24 @@ on their own they slide it sideways (pressed against another body, it would move
 90 degrees off its body axis). C7 turns the body as well:
 
 - C7: with d the step's realised displacement (the swim, speed dt f, plus every push),
-  u = d / |d| and beta the angle between the axis f and u, a fish that another fish
-  pushed (its body or the minimum distance; the glass and rocks alone turn none) moving
-  faster than ``SLIP_SPEED`` body lengths per second with beta above the slip limit alpha
-  (``collision.max_slip``) turns, in the plane of f and u, to
-  beta' = max(alpha, beta - omega dt) off its motion:
+  its climb held within the pitch limit (``reachable``), u = d / |d| and beta the angle
+  between the axis f and u, a fish that another fish pushed (its body or the minimum
+  distance; the glass and the rocks alone turn none) moving faster than ``SLIP_SPEED``
+  body lengths per second with beta above the slip limit alpha (``collision.max_slip``)
+  turns, in the plane of f and u, to beta' = max(alpha, beta - omega dt):
   f' = cos(beta') u + sin(beta') unit(f - (f . u) u), omega = ``TURN_RATE``. Its yaw and
   pitch become those of f' (pitch within its limit); its centre stays where the
-  constraints put it. The turn is bounded so that a turning body does not sweep
-  through its neighbours; the bodies are resolved again at the new headings.
-- With C7 on, the bodies' push (C6) is shared by who closed the gap (C6b,
-  ``collision.closing_share``) and leaves the thinner skin ``SKIN``: the fish that swam
-  into another takes the push, and the first push at a contact is small.
+  constraints put it. A turn that would bring the body nearer another than the skin
+  (and nearer than before) is not made, and a turn rate opposed to the turn stops
+  (``stop_opposed``): the push stops a turn into what pushed it.
+- With C7 on, the bodies' and the minimum distance's pushes are shared by who closed the
+  gap (C6b, ``collision.closing_share``) and leave the thinner skin ``SKIN``: the fish
+  that swam into another takes the push. The minimum distance (a rule of the school,
+  not a body) moves a fish at most max(``PUSH_FLOOR`` L, ``PUSH_SLANT`` u) dt a step:
+  no push on its own carries a fish more than 30 degrees off its swim, and a still fish
+  is nudged, not thrown (the rest of the distance is made up over the next steps).
 
-Arrays are (3, n) rows, as in the state.
+Arrays are (3, n), one column per fish, as in the state.
 
 Equation codes (R, C, H): docs/MODEL.md#equation-codes.
 """
@@ -28,9 +32,12 @@ from __future__ import annotations
 import numpy as np
 
 SKIN = 0.2  # the bodies' skin (collision.SKIN 0.3) while C7 is on: thinner, so that the
-# first push at a contact is small
+# school packs as close as the meshes allow
 SLIP_SPEED = 0.5  # BL/s of realised motion below which a push turns nothing (C7)
 TURN_RATE = 10.5  # rad/s, the most C7 turns a fish (10 degrees a step at 60 Hz)
+PUSH_FLOOR = 0.5  # BL/s: the minimum distance moves a fish at most this fast ...
+PUSH_SLANT = 0.577  # ... or tan(30 degrees) of its own speed, whichever is more (C6b)
+TURN_EPS = 1e-9  # rad: a smaller turn (a pitch held at its limit) is rounding, no turn
 _UP = np.array([0.0, 0.0, 1.0])
 
 
@@ -75,9 +82,10 @@ def reachable(motion: np.ndarray, max_pitch: np.ndarray) -> np.ndarray:
 
 def stop_opposed(rate: np.ndarray, turn: np.ndarray, turned: np.ndarray) -> None:
     """A pushed fish's turn rate (n,), in place, set to 0 where C7 turns it (``turn``,
-    radians, for the fish ``turned``) the other way: the push stops a turn into what
-    pushed it, so the fish does not turn back into it at the next step."""
-    rate[turned & (rate * turn < 0.0)] = 0.0
+    radians, for the fish ``turned``) the other way by more than rounding (``TURN_EPS``):
+    the push stops a turn into what pushed it, so the fish does not turn back into it at
+    the next step."""
+    rate[turned & (rate * turn < 0.0) & (np.abs(turn) > TURN_EPS)] = 0.0
 
 
 def angles(fwd: np.ndarray, yaw: np.ndarray, max_pitch: np.ndarray

@@ -83,13 +83,10 @@ def _bake_and_measure(lf):
 
 
 def test_the_baked_sample_has_no_intersecting_meshes_and_swims_head_first(lf):
+    """Issue 19's bounds on the baked sample: no two deformed meshes meet in any frame;
+    while faster than 1 BL/s a fish moves under 20 degrees off its axis in 99% of the
+    fish-frames and under 45 degrees in every one."""
     touching, ang = _bake_and_measure(lf)
     assert touching == [], f"{len(touching)} fish-pair-frames intersect: {touching[:5]}"
     assert np.percentile(ang, 99) < SLIDE_P99
-
-
-@pytest.mark.xfail(strict=True, reason="issue 19: the sample's largest frame is 71 degrees "
-                   "(90 without C7): a slow fish struck side-on")
-def test_no_frame_of_the_baked_sample_slides_past_45_degrees(lf):
-    _, ang = _bake_and_measure(lf)
     assert ang.max() < SLIDE_MAX

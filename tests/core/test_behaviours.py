@@ -138,3 +138,18 @@ def test_separate_matches_the_dense_reference(monkeypatch, grid):
     assert ref_pushed.sum() > 10 and pushed[0] and pushed[1]
     np.testing.assert_array_equal(pushed, ref_pushed)
     np.testing.assert_allclose(moved, ref, atol=1e-12)
+
+
+def test_with_velocities_the_fish_that_swam_in_takes_the_minimum_distance_push():
+    """C6b on the minimum distance: fish 0 swims at 0.1 m/s into still fish 1; it is
+    pushed back by almost the whole deficit (the still fish by the floor share)."""
+    pos = np.array([[0.0, 0.015], [0.0, 0.0], [0.0, 0.0]])  # 1.5 cm apart along x
+    md = np.full(2, 0.02)
+    vel = np.array([[0.1, 0.0], [0.0, 0.0], [0.0, 0.0]])
+    moved, pushed = behaviours.separate(pos, md, vel)
+    assert pushed.all()
+    back, aside = pos[0, 0] - moved[0, 0], moved[0, 1] - pos[0, 1]
+    assert back + aside == pytest.approx(0.005)  # the deficit, all of it (one pair)
+    assert back > 0.9 * 0.005 and aside < 0.1 * 0.005
+    half, _ = behaviours.separate(pos, md)
+    np.testing.assert_allclose(pos[0, 0] - half[0, 0], 0.0025)

@@ -89,18 +89,21 @@ def test_grid_finds_exactly_the_intersecting_pairs():
     np.testing.assert_allclose(np.sort(g), np.sort(ref[bi, bj]), atol=1e-15)
 
 
-def test_resolve_leaves_no_body_inside_another_and_counts_uses():
+def test_resolve_leaves_no_body_inside_another_and_counts_contacts():
     pos, fwd, length, th = school(400, 0.4, 3)
     ref = brute_gaps(pos, fwd, length, th)
     moved, hits = C.resolve(pos, fwd, length, th, iterations=16)
     assert hits.sum() > 100
-    np.testing.assert_array_equal(hits, (ref < 0).sum(axis=1))
+    r = 0.5 * th * length
+    np.testing.assert_array_equal(hits, (ref < C.SKIN * (r[:, None] + r[None, :])).sum(axis=1))
     assert brute_gaps(moved, fwd, length, th).min() >= 0.0
     untouched = hits == 0
     # Fish without an overlap only move when a chain of pushes reaches them.
     assert np.mean(np.all(moved[:, untouched] == pos[:, untouched], axis=0)) > 0.5
-    again, more = C.resolve(moved, fwd, length, th)
-    assert more.sum() == 0 and again is moved
+    # Dense chains may end a little inside the skin gap (never inside a body): a second
+    # resolve only touches them up, by less than the skin gap.
+    again, _ = C.resolve(moved, fwd, length, th)
+    assert np.abs(again - moved).max() < C.SKIN * 2 * r.max()
 
 
 def test_resolve_pair_exactly_and_deterministically():
@@ -258,3 +261,46 @@ def test_avoidance_over_all_pairs_given_is_the_grid_search():
     assert (w0 > 0).sum() >= 5
     np.testing.assert_allclose(w1, w0, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(d1, d0, rtol=1e-9, atol=1e-12)
+
+
+def test_a_pair_closer_than_the_skin_is_pushed_by_what_it_closed_only():
+    """C6: the skin is the contact. Side by side at 0.9 of the skin gap, the pair moves
+    apart by the tenth it lacks (no jump to the skin from a touch); a pair just outside
+    the skin is not moved at all."""
+    length, th = np.full(2, 0.05), np.full(2, 0.3)
+    r = 0.5 * 0.3 * 0.05
+    fwd = cols([[1.0, 0, 0], [1.0, 0, 0]])
+    skin_gap = C.SKIN * 2 * r
+    pos = cols([[0.0, 0, 0], [0.0, 2 * r + 0.9 * skin_gap, 0]])
+    moved, hits = C.resolve(pos, fwd, length, th)
+    np.testing.assert_array_equal(hits, [1, 1])
+    np.testing.assert_allclose(moved[1, 1] - moved[1, 0], 2 * r + skin_gap, rtol=1e-12)
+    np.testing.assert_allclose(np.abs(moved - pos).max(), 0.05 * skin_gap, rtol=1e-9)
+    apart = cols([[0.0, 0, 0], [0.0, 2 * r + 1.01 * skin_gap, 0]])
+    same, none = C.resolve(apart, fwd, length, th)
+    assert same is apart and none.sum() == 0
+
+
+def test_end_on_pairs_within_the_skin_are_found():
+    """Two fish nose to tail, their tips closer than the skin: the centres are farther
+    apart than half the lengths summed, and the pair is still pushed (``_reach``)."""
+    length, th = np.full(2, 0.05), np.full(2, 0.3)
+    r = 0.5 * 0.3 * 0.05
+    fwd = cols([[1.0, 0, 0], [1.0, 0, 0]])
+    pos = cols([[0.0, 0, 0], [0.05 + 0.5 * C.SKIN * 2 * r, 0, 0]])
+    moved, hits = C.resolve(pos, fwd, length, th)
+    np.testing.assert_array_equal(hits, [1, 1])
+    np.testing.assert_allclose(moved[0, 1] - moved[0, 0], 0.05 + C.SKIN * 2 * r, rtol=1e-12)
+
+
+def test_movers_take_the_push():
+    """After C7's turns the fish that turned takes the whole push; both: half each."""
+    length, th = np.full(2, 0.05), np.full(2, 0.3)
+    r = 0.5 * 0.3 * 0.05
+    fwd = cols([[1.0, 0, 0], [1.0, 0, 0]])
+    pos = cols([[0.0, 0, 0], [0.0, 2 * r, 0]])
+    moved, _ = C.resolve(pos, fwd, length, th, movers=np.array([False, True]))
+    np.testing.assert_array_equal(moved[:, 0], pos[:, 0])
+    np.testing.assert_allclose(moved[1, 1] - pos[1, 1], C.SKIN * 2 * r, rtol=1e-12)
+    both, _ = C.resolve(pos, fwd, length, th, movers=np.array([True, True]))
+    np.testing.assert_allclose(both.mean(axis=1), pos.mean(axis=1), atol=1e-15)

@@ -61,3 +61,22 @@ def test_fish_stay_inside_a_cylinder_over_a_long_run(rot):
     held = simulate([blind] * 8, SimConfig(tank=tank, fps=10, n_frames=301, seed=2))
     assert held.contained_count.sum() / (8 * 30 * 60) > 0.5
     assert str(res.extra["tank_shape"]) == "cylinder"
+
+
+def test_fish_placed_inside_each_other_are_apart_at_the_first_frame():
+    """C6 at the start: two fish placed 1 mm apart side by side are pushed apart before
+    the first frame (their capsules clear), so the first frame-to-frame step is a swim,
+    not a jump."""
+    from lifefish_addon.core import collision
+    fp = load_preset("sapphire_devil")
+    start = np.array([[0.0, 0.0, 0.1], [0.0, 0.001, 0.1]])
+    res = simulate([fp] * 2, SimConfig(tank=Tank(np.eye(4), np.array([0.6, 0.3, 0.3])),
+                                       fps=24, n_frames=3),
+                   fish_seeds=[0, 1], initial_position=start, initial_yaw=[0.0, 0.0])
+    yaw, pitch = res.yaw[0], res.pitch[0]
+    fwd = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)])
+    a, b, r = collision.capsules(np.ascontiguousarray(res.position[0].T), fwd,
+                                 res.body_length, np.full(2, fp.collision.thickness))
+    assert collision.gaps(a, b, r, np.array([0]), np.array([1]))[0][0] > 0.0
+    step = np.linalg.norm(res.position[1] - res.position[0], axis=1) * res.fps
+    assert step.max() < fp.actuator.max_speed

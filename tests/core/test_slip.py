@@ -39,3 +39,18 @@ def test_off_at_zero_the_constraints_slide_fish_as_before():
     on = pushed_school("neon_tetra", 12, (0.3, 0.15, 0.15), 5)
     off = pushed_school("neon_tetra", 12, (0.3, 0.15, 0.15), 5, max_slip=0.0)
     assert not np.allclose(on.yaw, off.yaw)  # a crowded box: pushes happen, turns too
+
+
+def test_reachable_motion_climbs_no_steeper_than_the_pitch_limit():
+    motion = np.array([[0.01, 0.01, 0.0], [0.0, 0.0, 0.0], [0.05, -0.001, 0.02]])
+    out = slip.reachable(motion, np.full(3, 30 * DEG))
+    np.testing.assert_allclose(out[:, 0], [0.01, 0.0, 0.01 * math.tan(30 * DEG)])
+    np.testing.assert_allclose(out[:, 1], motion[:, 1])  # within the limit: kept
+    np.testing.assert_allclose(out[:, 2], 0.0)  # straight up: no direction to point
+
+
+def test_a_turn_rate_against_the_push_stops_and_one_with_it_goes_on():
+    rate = np.array([2.0, -2.0, 2.0, -2.0])
+    turn = np.array([-0.1, -0.1, 0.1, 0.1])
+    slip.stop_opposed(rate, turn, np.array([True, True, True, False]))
+    assert rate.tolist() == [0.0, -2.0, 2.0, -2.0]  # fish 3 was not turned

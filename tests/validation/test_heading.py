@@ -16,9 +16,16 @@ def test_pushed_fish_swim_head_first_99_percent_of_the_time(preset, n, size):
     assert np.percentile(ang, 99) < 20.0
 
 
+ZEBRAFISH_45 = pytest.mark.xfail(
+    strict=True, reason="issue 19: the fitted zebrafish (bursts of 16 BL/s in thrust "
+    "pulses, turns of 17 rad/s, 15 fish in a 50 cm box) still has 1-3 frames a minute "
+    "past 45 degrees, up to 86: a pulse (R3) swings the head up to 15 degrees a step "
+    "and sweeps it into a neighbour (T1 settles continuous thrust only)")
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="issue 19: 11-19 fish-frames a minute still pass "
-                   "45 degrees (13-131 without C7): a slow fish struck side-on")
-@pytest.mark.parametrize("preset,n,size", SLIDE_SCHOOLS)
+@pytest.mark.parametrize("preset,n,size", [
+    pytest.param(*school, marks=ZEBRAFISH_45) if school[0] == "zebrafish" else school
+    for school in SLIDE_SCHOOLS])
 def test_no_frame_slides_past_45_degrees(preset, n, size):
     assert slide_angles(pushed_school(preset, n, size, 60)).max() < 45.0
