@@ -669,8 +669,8 @@ def setup_render(scene):
     """Small, fast render defaults for Cycles and EEVEE (they travel with the file).
 
     Clamped indirect light and blurred glossy paths: no fireflies through the glass at
-    low sample counts; no light tree (three lights); the glass and the water, clear to
-    shadow rays, are skipped by them (the same light, a third less time a frame); one seed for every frame: the noise left on the sand and the rocks
+    low sample counts; the glass and the water, clear to shadow rays, are skipped by
+    them (the same light, fewer shader calls); one seed for every frame: the noise left on the sand and the rocks
     stays put from frame to frame (a clip's static scenery does not shimmer).
     """
     scene.render.engine = "CYCLES"
@@ -681,8 +681,6 @@ def setup_render(scene):
     cyc.max_bounces, cyc.diffuse_bounces, cyc.glossy_bounces = 4, 1, 1
     cyc.transmission_bounces, cyc.transparent_max_bounces = 4, 8  # 6 clear faces to the back
     cyc.caustics_reflective = cyc.caustics_refractive = False
-    if hasattr(cyc, "use_light_tree"):  # three lights: sampling them plainly is cheaper
-        cyc.use_light_tree = False
     cyc.sample_clamp_indirect, cyc.blur_glossy = 1.0, 1.0
     cyc.use_animated_seed, cyc.seed = False, 0
     cyc.use_denoising = oidn_available()
