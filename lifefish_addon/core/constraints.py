@@ -23,7 +23,7 @@ from .state import School
 from .traits import Traits
 from .world import SimConfig
 
-FOLLOW_PASSES = 3  # turns toward the motion (C7), each followed by the bodies (C6)
+FOLLOW_PASSES = 3  # turns toward the motion (C7) a step, each of the cap, each kept clear
 SKIN_STEPS = 8  # steps of top speed a Verlet pair list stays valid for (at least 4)
 
 
@@ -108,13 +108,14 @@ class Constraints:
         if hit is not None:
             pushed |= hit
         follow = turn and self.slipping and bool(pushed.any())
-        for _ in range(FOLLOW_PASSES if follow else 0):  # C7, for the fish pushed
-            turned = self._follow(s, pushed)
-            if not (turned.any() and self.bodies):
+        moved = np.zeros(s.n, dtype=bool)
+        for _ in range(FOLLOW_PASSES if follow else 0):  # C7, for the fish pushed, in
+            turned = self._follow(s, pushed)  # steps of the turn cap that keep clear
+            if not turned.any():
                 break
-            again = self.resolve_bodies(s, first=False, turned=turned)  # the turned anew
-            hit |= again
-            pushed |= again
+            moved |= turned
+        if self.bodies and moved.any():  # what the turns left within the skin
+            hit |= self.resolve_bodies(s, first=False, turned=moved)
         if hit is not None:
             s.collided += hit
 
