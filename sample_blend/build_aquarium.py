@@ -670,8 +670,9 @@ def setup_render(scene):
 
     Clamped indirect light and blurred glossy paths: no fireflies through the glass at
     low sample counts; the glass and the water, clear to shadow rays, are skipped by
-    them (the same light, fewer shader calls); one seed for every frame: the noise left on the sand and the rocks
-    stays put from frame to frame (a clip's static scenery does not shimmer).
+    them (the same light, fewer shader calls); one seed for every frame: the noise left
+    on the sand and the rocks stays put from frame to frame (a clip's static scenery does
+    not shimmer).
     """
     scene.render.engine = "CYCLES"
     scene.render.resolution_x, scene.render.resolution_y = 640, 360

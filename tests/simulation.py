@@ -70,11 +70,12 @@ def angles_to_motion(positions, mid_axes, lengths, fps):
 
 
 def slide_angles(res):
-    """``angles_to_motion`` of a run, its body axis from the mid-frame yaw and pitch."""
-    yaw = 0.5 * (res.yaw[1:] + res.yaw[:-1])
-    pitch = 0.5 * (res.pitch[1:] + res.pitch[:-1])
-    f = np.stack([np.cos(pitch) * np.cos(yaw), np.cos(pitch) * np.sin(yaw), np.sin(pitch)], -1)
-    return angles_to_motion(res.position, f, res.body_length, res.fps)
+    """``angles_to_motion`` of a run, its body axis between two frames the normalised sum
+    of theirs (as the baked sample's, ``slide_angles_of_axes``; an average of yaw and
+    pitch misplaces it when a steeply pitched fish turns)."""
+    axes = np.stack([np.cos(res.pitch) * np.cos(res.yaw), np.cos(res.pitch) * np.sin(res.yaw),
+                     np.sin(res.pitch)], -1)
+    return slide_angles_of_axes(res.position, axes, res.body_length, res.fps)
 
 
 def slide_angles_of_axes(positions, axes, lengths, fps):

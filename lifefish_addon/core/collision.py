@@ -12,7 +12,8 @@ cheaper), so the cost grows with the school, not its square. The equations:
   closest points of the two axis segments; g < 0 means the bodies intersect.
 - C3, a body is avoided when it is ahead (c_j - p_i in the forward cone cos_view),
   closer than the reach, and the relative motion v_i - v_j closes the gap
-  ((c_i - c_j) . (v_i - v_j) < 0), or when it already touches.
+  ((c_i - c_j) . (v_i - v_j) < -CLOSING_TOL |c_i - c_j| (u_i + u_j), faster than
+  rounding: a pair C6 holds at the skin moves together), or when it already touches.
 - C4, the side to pass on: s_ij, the part of c_i - c_j perpendicular to the relative
   motion (beside, above or below, whichever the body is not on); on a dead-centre
   course the fish keeps right of it (both fish of a head-on pair do, so they pass).
@@ -53,6 +54,8 @@ _UP = np.array([0.0, 0.0, 1.0])
 _X = np.array([1.0, 0.0, 0.0])
 SKIN = 0.3  # gap left between pushed-apart bodies, as a share of r_i + r_j (C6); it
 # also covers the output frames interpolated between two resolved steps
+CLOSING_TOL = 1e-9  # share of the pair's speeds above which it closes (C3): below, it moves
+# together (a pair C6 holds at the skin), and the sign of its closing speed is rounding
 TOUCH = 1e-6  # a pair within this share of r_i + r_j of the skin gap is at it (C6): a
 # resolved pair, at the gap up to rounding, is not pushed again
 SHARE_FLOOR = 0.1  # share of the mean speed that splits a push when neither fish
@@ -186,7 +189,10 @@ def avoidance(pos: np.ndarray, fwd: np.ndarray, speed: np.ndarray, length: np.nd
     vel = speed * fwd
     rel = vel.take(i, 1) - vel.take(j, 1)
     e = ci - cj
-    closing = _dot(e, rel) < 0.0
+    # closing faster than rounding: a pair held at the skin by C6 moves together, and
+    # the sign of its closing speed is noise
+    both = speed.take(i) + speed.take(j)
+    closing = -_dot(e, rel) > CLOSING_TOL * np.sqrt(_dot(e, e)) * both
     seen = ahead & (g < reach[i]) & (closing | (g <= 0.0))
     i, j, g, e, rel = i[seen], j[seen], g[seen], e.compress(seen, 1), rel.compress(seen, 1)
     if len(i) == 0:

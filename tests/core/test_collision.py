@@ -304,3 +304,15 @@ def test_movers_take_the_push():
     np.testing.assert_allclose(moved[1, 1] - pos[1, 1], C.SKIN * 2 * r, rtol=1e-12)
     both, _ = C.resolve(pos, fwd, length, th, movers=np.array([True, True]))
     np.testing.assert_allclose(both.mean(axis=1), pos.mean(axis=1), atol=1e-15)
+
+
+def test_a_body_moving_with_the_fish_is_not_avoided_closing_is_faster_than_rounding():
+    """C3: a fish following one just ahead at its speed (the two move together, as a
+    pair C6 holds at the skin does) does not steer past it, whichever way the rounding
+    of their speeds falls; a fish clearly gaining on it does."""
+    ahead = (0.07, 0.0, 0.004)
+    for gain in (1e-15, 0.0, -1e-15):
+        _, w = two_fish(ahead, speeds=(0.1, 0.1 - gain))
+        assert w[0] == 0.0, gain
+    _, w = two_fish(ahead, speeds=(0.1, 0.05))
+    assert w[0] > 0.0

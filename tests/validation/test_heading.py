@@ -18,8 +18,8 @@ def test_pushed_fish_swim_head_first_99_percent_of_the_time(preset, n, size):
 
 ZEBRAFISH_45 = pytest.mark.xfail(
     strict=True, reason="issue 19: the fitted zebrafish (bursts of 16 BL/s in thrust "
-    "pulses, turns of 17 rad/s, 15 fish in a 50 cm box) still has 1-3 frames a minute "
-    "past 45 degrees, up to 86: a pulse (R3) swings the head up to 15 degrees a step "
+    "pulses, turns of 17 rad/s, 15 fish in a 50 cm box) still has 2-7 frames a minute "
+    "past 45 degrees, up to 119: a pulse (R3) swings the head up to 15 degrees a step "
     "and sweeps it into a neighbour (T1 settles continuous thrust only)")
 
 
