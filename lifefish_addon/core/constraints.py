@@ -49,13 +49,13 @@ class Constraints:
         # adds the bodies' skin gap (C6: pairs that close to it are pushed).
         top = float((P.actuator.max_speed * np.maximum(P.startle.speed_boost, 1.0)).max())
         self.skin = SKIN_STEPS * top * float(config.dt)
-        body_skin = slip.SKIN if bool(np.any(P.collision.max_slip > 0)) else collision.SKIN
-        self.reach = self.skin + body_skin * float((self.thickness * self.length).max())
+        alpha = P.collision.max_slip  # C7: the slip limit (radians), off at 0
+        self.slipping = bool(np.any(alpha > 0))
+        self.body_skin = slip.SKIN if self.slipping else collision.SKIN  # C6's gap share
+        self.reach = self.skin + self.body_skin * float((self.thickness * self.length).max())
         self.pairs, self.built = None, None
         self.tank, self.round = tank, tank.round  # a cylinder: held radially and in height
         self.r_lim, self.z_lim = self.lim3[0].copy(), self.lim3[2].copy()
-        alpha = P.collision.max_slip  # C7: the slip limit (radians), off at 0
-        self.slipping = bool(np.any(alpha > 0))
         self.cos_slip = np.where(alpha > 0, np.cos(alpha), -2.0)  # -2: never turns
         self.turn_cap = slip.TURN_RATE * float(config.dt)  # the most C7 turns in a step
         self.least = slip.SLIP_SPEED * P.fin.body_length * float(config.dt)
@@ -107,17 +107,25 @@ class Constraints:
         hit = self.resolve_bodies(s) if self.bodies else None
         if hit is not None:
             pushed |= hit
-        follow = turn and self.slipping and bool(pushed.any())
+        if turn and self.slipping and pushed.any():
+            hit = self._follow_all(s, pushed, hit)
+        if hit is not None:
+            s.collided += hit
+
+    def _follow_all(self, s: School, pushed: np.ndarray, hit: np.ndarray | None
+                    ) -> np.ndarray | None:
+        """C7 for the pushed fish: up to ``FOLLOW_PASSES`` turns of the cap, each kept
+        clear, then one resolution of what the turns left within the skin; the fish
+        the bodies' constraint acted on (``hit`` with those added)."""
         moved = np.zeros(s.n, dtype=bool)
-        for _ in range(FOLLOW_PASSES if follow else 0):  # C7, for the fish pushed, in
-            turned = self._follow(s, pushed)  # steps of the turn cap that keep clear
+        for _ in range(FOLLOW_PASSES):
+            turned = self._follow(s, pushed)
             if not turned.any():
                 break
             moved |= turned
-        if self.bodies and moved.any():  # what the turns left within the skin
+        if self.bodies and moved.any():
             hit |= self.resolve_bodies(s, first=False, turned=moved)
-        if hit is not None:
-            s.collided += hit
+        return hit
 
     def _follow(self, s: School, pushed: np.ndarray) -> np.ndarray:
         """C7: each fish another fish pushed (``pushed``: a body or the minimum
@@ -160,7 +168,7 @@ class Constraints:
         a, b, r = collision.capsules(p, fwd, self.length, self.thickness)
         g_new = collision.gaps(a, b, r, i, j)[0]
         tol = collision.TOUCH * (r[i] + r[j])  # rounding is no turn toward a body
-        bad = (g_new < slip.SKIN * (r[i] + r[j]) - tol) & (g_new < g_now - tol)
+        bad = (g_new < self.body_skin * (r[i] + r[j]) - tol) & (g_new < g_now - tol)
         if not bad.any():
             return turned
         keep = turned.copy()
@@ -218,8 +226,7 @@ class Constraints:
         vel = s.speed * s.fwd if self.slipping and first else None
         moved, hits = collision.resolve(p, s.fwd, self.length, self.thickness,
                                         pairs=self.pairs, inside=self._inside, vel=vel,
-                                        skin=slip.SKIN if self.slipping else collision.SKIN,
-                                        movers=turned)
+                                        skin=self.body_skin, movers=turned)
         if moved is not p:
             s.pos[:] = moved
             self.to_local(s)

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 
+from lifefish_addon.core import collision
 from lifefish_addon.core.params import load_preset
 from lifefish_addon.core.simulate import SdfGrid, SimConfig, Tank, simulate
 from tests.simulation import L, R, cylinder, run
@@ -67,7 +68,6 @@ def test_fish_placed_inside_each_other_are_apart_at_the_first_frame():
     """C6 at the start: two fish placed 1 mm apart side by side are pushed apart before
     the first frame (their capsules clear), so the first frame-to-frame step is a swim,
     not a jump."""
-    from lifefish_addon.core import collision
     fp = load_preset("sapphire_devil")
     start = np.array([[0.0, 0.0, 0.1], [0.0, 0.001, 0.1]])
     res = simulate([fp] * 2, SimConfig(tank=Tank(np.eye(4), np.array([0.6, 0.3, 0.3])),
