@@ -34,6 +34,7 @@ SAND_Z = 0.006
 CLOSE_CAMERA, CLOSE_SHOT = "CloseCamera", (60.0, (-0.05, -0.9, 0.36), 80.4)
 GLASS_VEIL, WATER_VEIL = (0.08, 0.1, 0.12), (0.05, 0.08, 0.1)
 SEED = 11
+RESOLUTION = (640, 360)
 FISH_COUNT = 12
 FISH_NAME = "SapphireDevil"
 SPINE = ("head", "spine.001", "spine.002", "spine.003", "caudal_fin")
@@ -638,7 +639,8 @@ def build_lights_camera(coll):
         obj.location, obj.rotation_euler = loc, rot
         coll.objects.link(obj)
     cam_obj = camera(coll, "Camera", 50.0, (0.0, -1.68, 0.5), 81.0)
-    camera(coll, CLOSE_CAMERA, *CLOSE_SHOT)
+    close = camera(coll, CLOSE_CAMERA, *CLOSE_SHOT)
+    close.data.clip_start = past_front(close, -(TANK_DIMS[1] / 2 - 0.001))
     bpy.context.scene.camera = cam_obj
     return cam_obj
 
@@ -651,6 +653,24 @@ def camera(coll, name, lens, location, tilt):
     cam_obj.rotation_euler = (math.radians(tilt), 0.0, 0.0)
     coll.objects.link(cam_obj)
     return cam_obj
+
+
+def past_front(cam_obj, front_y, margin=0.005):
+    """A near clip distance just past the plane y = ``front_y`` (the water's front
+    face) over the whole view: the camera's rays start in the water, so the clip's
+    frames skip the front pane and the water's face (a fifth of a frame's time at one
+    sample; the fish are seen without that pane's tint, as from behind the glass)."""
+    cam, rot = cam_obj.data, cam_obj.rotation_euler.to_matrix()
+    forward, right, up = rot @ Vector((0, 0, -1)), rot @ Vector((1, 0, 0)), rot @ Vector((0, 1, 0))
+    half_w = cam.sensor_width / 2 / cam.lens
+    half_h = half_w * RESOLUTION[1] / RESOLUTION[0]
+    depth = 0.0
+    for sx in (-1, 1):
+        for sy in (-1, 1):
+            d = forward + right * (sx * half_w) + up * (sy * half_h)
+            t = (front_y - cam_obj.location.y) / d.y  # the ray meets the plane at t d
+            depth = max(depth, t * d.dot(forward))  # planar depth: the near plane's
+    return depth + margin
 
 
 def setup_world(scene):
@@ -675,7 +695,7 @@ def setup_render(scene):
     not shimmer).
     """
     scene.render.engine = "CYCLES"
-    scene.render.resolution_x, scene.render.resolution_y = 640, 360
+    scene.render.resolution_x, scene.render.resolution_y = RESOLUTION
     scene.render.resolution_percentage = 100
     cyc = scene.cycles
     cyc.device, cyc.samples, cyc.preview_samples = "CPU", 16, 8

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The demo on a fresh clone: a venv with bpy and matplotlib (.venv-bpy501, about 1.1 GB),
 # then bake the sample aquarium's school and render into out/render/: a Cycles still of
-# the whole tank, a 10 s Cycles MP4 clip (240 frames, 640x360, from the sample's close
+# the whole tank, a 5 s Cycles MP4 clip (120 frames, 640x360, from the sample's close
 # camera; its PNG frames in out/render/clip/), a contact sheet of six of its frames and
 # the clip's check (one summary line; out/render/check/check.json); plus
 # the paper-style analysis figures of a simulated school in out/analysis/.
@@ -28,7 +28,7 @@ step "bake"
 $LF bake sample_blend/aquarium.blend --out out/aquarium_baked.blend
 step "render (a progress line every 24 frames)"
 $LF render out/aquarium_baked.blend --out out/render --resolution 100 --frame 120 \
-  --engines "CYCLES${EEVEE:+,EEVEE}" --samples 16 --clip-frames 240 --clip-samples 1 --sheet 6 \
+  --engines "CYCLES${EEVEE:+,EEVEE}" --samples 16 --clip-frames 120 --clip-samples 1 --sheet 6 \
   --clip-camera CloseCamera --check
 step "simulate and analyze"
 $LF simulate --preset sapphire_devil --fish 12 --seconds 60 --fps 24 --seed 1 \

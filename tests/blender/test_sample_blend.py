@@ -203,6 +203,24 @@ def test_scene_settings(blend_path):
     assert math.isclose(scene.render.fps_base, 1.0)
 
 
+def test_close_camera_starts_past_the_front_pane(blend_path):
+    """The clip's camera: every ray of its view starts in the water (its near clip past
+    the front pane and the water's face), and no more than 1 cm beyond that face."""
+    scene = bpy.context.scene
+    cam = bpy.data.objects["CloseCamera"]
+    water = bpy.data.objects["Water"]
+    front = min((water.matrix_world @ Vector(c)).y for c in water.bound_box)
+    to_world = cam.matrix_world.to_3x3()
+    depths = []
+    for corner in cam.data.view_frame(scene=scene):  # camera space, looking down -z
+        d = to_world @ corner
+        t = (front - cam.location.y) / d.y
+        depths.append(t * -corner.z)  # planar depth of the ray's crossing of the face
+    near = cam.data.clip_start
+    assert max(depths) < near < max(depths) + 0.01, (depths, near)
+    assert scene.camera.data.clip_start < 0.2  # the wide shot keeps its glass
+
+
 def test_lifefish_settings_stored(blend_path):
     """The .blend carries the LifeFish scene and fish settings (read back as raw
     properties, so this holds whether or not the add-on is registered)."""
