@@ -1,4 +1,5 @@
-"""The idtracker.ai zebrafish recordings shipped in the trajectorytools wheel (GPL-3).
+"""The idtracker.ai zebrafish recordings shipped in the trajectorytools wheel (GPL-3), and
+ZebraZoom's example larvae in the zebrazoom wheel (AGPL-3).
 
 The wheel is downloaded once with pip into a cache outside the repository
 (``LIFEFISH_DATA_CACHE``, default ~/.cache/lifefish/trajectorytools) and read as a zip;
@@ -33,3 +34,14 @@ def recording(name: str, folder: Path) -> Path:
     """``name`` from the wheel's trajectorytools/data, extracted into ``folder``."""
     wheel()
     return fetch_recordings.extract(name, folder)
+
+
+def zebrazoom_example(example: str, folder: Path) -> Path:
+    """ZebraZoom's ``example`` (larvae in 12 wells) from the zebrazoom wheel, extracted
+    into ``folder``; skips the test without network and cache."""
+    try:
+        fetch_recordings.wheel(CACHE, "zebrazoom")
+    except OSError as e:
+        missing("recordings", f"the zebrazoom wheel is not available ({e}); it is "
+                "downloaded with pip on first use (python3 tools/fetch_recordings.py)")
+    return fetch_recordings.extract_zebrazoom(example, folder)

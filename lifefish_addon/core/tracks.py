@@ -1,4 +1,5 @@
-"""Tracked recordings of real fish in: idtracker.ai / trajectorytools .npy and plain CSV.
+"""Tracked recordings of real fish in: idtracker.ai / trajectorytools .npy, plain CSV and
+ZebraZoom's results (``zebrazoom.py``).
 
 Everything is data only. A ``.npy`` of an object array is a pickle: it is read by a
 restricted unpickler that resolves only the numpy globals needed to rebuild plain arrays
@@ -23,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from . import zebrazoom
 from .analysis import circle_polygon, fitted_circle
 
 try:  # numpy 2
@@ -340,9 +342,15 @@ def load_tracks(path: str | Path, *, body_length_m: float, fps: float | None = N
     elif path.suffix.lower() == ".csv":
         pos, file_fps = _csv_tracks(path, fps)
         file_bl = body_length_m
+    elif zebrazoom.is_results(path):
+        try:
+            pos, file_fps, mm, border = zebrazoom.read_results(path, fps)
+        except zebrazoom.ZebraZoomError as e:
+            raise TrackError(str(e)) from None
+        file_bl = body_length_m * 1000.0 / mm if mm else None  # pixels per BL
     else:
-        raise TrackError(f"{path.name}: unknown format; give an idtracker.ai .npy or a "
-                         ".csv with track,frame,x,y")
+        raise TrackError(f"{path.name}: unknown format; give an idtracker.ai .npy, a "
+                         ".csv with track,frame,x,y or ZebraZoom's results_*.txt")
     fps = fps if fps is not None else file_fps
     unit = body_length if body_length is not None else file_bl
     _check(pos, fps, unit, path.name)
