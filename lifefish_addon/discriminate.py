@@ -164,7 +164,7 @@ def classify(a: Sample, b: Sample, *, same_fish: bool = False, seed: int = 0,
     sk = sklearn_parts()
     x = np.concatenate([a.x, b.x])
     y = np.r_[np.zeros(len(a.x), int), np.ones(len(b.x), int)]
-    groups = _groups(a, b, same_fish)
+    groups = _groups(a, b, same_fish) if min(len(a.x), len(b.x)) else np.zeros(0)
     if np.unique(groups).size < FOLDS or min(len(a.x), len(b.x)) < FOLDS:
         raise ValueError(f"too few windows for {FOLDS} folds ({len(a.x)} against "
                          f"{len(b.x)}): use a longer recording or a shorter --window-s")
@@ -247,9 +247,13 @@ def blind_test(rec: Recording, candidates: list[Candidate], *, span: tuple | Non
     rows = [_judge(part, c, real, settings, seed) for c in candidates]
     half = rec.duration_s / 2.0
     first, second = rec.window(0.0, half), rec.window(half, rec.duration_s)
-    halves = classify(sample(first.position, rec.fps, rec.arena, window_s, stride_s, names),
-                      sample(second.position, rec.fps, rec.arena, window_s, stride_s, names),
-                      same_fish=True, seed=seed, names=names)
+    try:
+        halves = classify(sample(first.position, rec.fps, rec.arena, window_s, stride_s,
+                                 names),
+                          sample(second.position, rec.fps, rec.arena, window_s, stride_s,
+                                 names), same_fish=True, seed=seed, names=names)
+    except ValueError as e:  # tracks that end early leave a half too few windows
+        halves = {"skipped": str(e)}
     rows.append({"row": HALVES_ROW, "noise_sd_added_bl": 0.0, "raw": halves,
                  "observed": halves})
     n_t, n = part.position.shape[:2]
@@ -286,6 +290,10 @@ def table_markdown(result: dict[str, Any]) -> str:
              f"grouped by fish; tracker noise {result['noise_sd_bl']:.4f} BL", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in result["rows"]:
+        if "skipped" in r["raw"]:
+            lines.append(f"| {r['row']} | " + " | ".join(["n/a"] * 4)
+                         + f" | not made: {r['raw']['skipped']} |")
+            continue
         cells = [r["row"], _pm(r["raw"]["balanced_accuracy"]), _pm(r["raw"]["auc"]),
                  _pm(r["observed"]["balanced_accuracy"]), _pm(r["observed"]["auc"]),
                  _features_cell(r["observed"])]

@@ -5,12 +5,13 @@ Paper frame to body frame: its force components map as forward = z, up = y, righ
 The force direction is (theta, phi) about 90 degrees (eqs. 3-4): theta = 90 + posture
 bias + R(a_theta) + aim, phi = 90 + R(a_phi) + aim, each within 90 +- 89 degrees.
 
-Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``), the
-thrust and drag on the speed ramp between modules (``ramps.py``, R1-R2), a fish steers
-past the bodies ahead last (``collision.py``, C3-C5), and near the glass it swims toward
-it no faster than it can stop (``habitat.py``, H4).
+Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``), a slow
+fish out of the accelerate module rests (B1, ``rest``), the thrust and drag on the speed
+ramp between modules (``ramps.py``, R1-R2), a fish steers past the bodies ahead last
+(``collision.py``, C3-C5), and near the glass it swims toward it no faster than it can
+stop (``habitat.py``, H4).
 
-Equation codes (R, T, C, H): docs/MODEL.md#equation-codes.
+Equation codes (R, T, B, C, H): docs/MODEL.md#equation-codes.
 """
 
 from __future__ import annotations
@@ -104,6 +105,8 @@ class Actuator:
         self.h, self.d_fwd, self.d_left, self.d_up = (np.empty(n) for _ in range(4))
         self._ramps(P, dt, n, drag_v)
         self._pulse(P, n)
+        self.rest_speed = P.glide.rest_speed  # B1
+        self.rest_on = bool(np.any(self.rest_speed > 0))
 
     def _ramps(self, P: Traits, dt: float, n: int, drag_v: np.ndarray) -> None:
         """R1-R2: each fish's profile (thrust share, drag multiplier) at its last module
@@ -309,6 +312,15 @@ class Actuator:
         cap_theta, cap_phi = cap
         np.clip(self.dw_yaw, -cap_phi, cap_phi, out=self.dw_yaw)
         np.clip(self.dw_pitch, -cap_theta, cap_theta, out=self.dw_pitch)
+
+    def rest(self, s: School) -> None:
+        """B1, bout and rest: a fish out of the accelerate module that is slower than
+        its rest speed stops, speed and turn rate 0, until its next accelerate decision
+        (the glide's u^2 drag alone only slows it, never to a stop)."""
+        still = (s.speed < self.rest_speed) & ~s.acc
+        if count_nonzero(still):
+            s.speed[still] = 0.0
+            s.w[:, still] = 0.0
 
     def drag(self, s: School) -> None:
         """Glide, cruise and brake: D = C_D rho u^2 S / 2 (eqs. 12-16) on speed and turn

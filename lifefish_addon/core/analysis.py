@@ -346,6 +346,7 @@ SPECTRUM_BAND_HZ: tuple[float, float] = (0.2, 6.0)
 SPECTRUM_MAX_FPS_SHARE: float = 0.4
 WALL_BL: float = 1.0
 BURST_PROMINENCE_STD: float = 0.5
+REST_BL_S = 0.1  # slower than this (BL/s) a fish is at rest (rest_share)
 
 
 def central_difference(x: np.ndarray, fs: float) -> np.ndarray:
@@ -547,6 +548,7 @@ def topview_metrics(position: np.ndarray, fs: float,
         "turn_rate_p10": float(np.nanpercentile(kin["turn_rate"], 10))
         if np.isfinite(kin["turn_rate"]).any() else math.nan,
         "burst_rate": burst_rate(kin["speed"], fs),
+        "rest_share": float(np.mean(sp < REST_BL_S)) if sp.size else math.nan,
         "spectrum_slope": loglog_slope(freqs, power, spectrum_band(fs)),
         "wall_share": wall_share(pos, arena) if arena is not None else math.nan,
         "height_used": math.nan,

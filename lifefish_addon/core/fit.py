@@ -63,6 +63,7 @@ MIN_JITTER = 0.02  # rad/s: the smallest refined jitter (below it the model's ow
 # turns set the 10th percentile, and the rounds go to the other statistics)
 JITTER_P10 = 0.12566  # 10th percentile of |z|, z standard normal (the jitter's start)
 WALL_BRAKE_S = 0.8  # glass brake of a wall-follower whose base preset has none
+REST_ON = 0.15  # share of samples at rest (analysis.REST_BL_S) that switches B1 on
 
 # statistic -> (kind, tolerance): "rel" |s/r - 1|, "abs" |s - r|, "kurt" ratio of k + 3.
 TOLERANCES: dict[str, tuple[str, float]] = {
@@ -71,6 +72,7 @@ TOLERANCES: dict[str, tuple[str, float]] = {
     "turn_rate_median": ("rel", 0.40), "turn_rate_p10": ("rel", 0.50),
     "burst_rate": ("rel", 0.35),
     "spectrum_slope": ("abs", 0.7), "wall_share": ("abs", 0.15),
+    "rest_share": ("abs", 0.10),
 }
 
 # (group, parameter, statistic, sign of d statistic / d parameter). One line per
@@ -89,12 +91,14 @@ CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
     ("habitat", "wall_distance", "wall_share", -1),
     ("habitat", "wall_weight", "wall_share", +1),
     ("senses", "view_range", "wall_share", -1),
+    ("glide", "rest_speed", "rest_share", +1),
 )
 # parameter -> the parameter whose 0 switches it off
 OFF_AT_ZERO = {("actuator", "turn_jitter"): ("actuator", "turn_jitter"),
                ("accelerate", "pulse_time"): ("accelerate", "pulse_time"),
                ("habitat", "wall_distance"): ("habitat", "wall_distance"),
-               ("habitat", "wall_weight"): ("habitat", "wall_distance")}
+               ("habitat", "wall_weight"): ("habitat", "wall_distance"),
+               ("glide", "rest_speed"): ("glide", "rest_speed")}
 
 
 def mismatch(stat: str, sim: float | None, rec: float | None) -> float:
@@ -270,6 +274,7 @@ def direct_estimate(rec: Recording, base: FishParams, name: str = "Fitted",
     d["senses"]["view_range"] = _clip("senses", "view_range", WALL_VIEW_BL * blm)
     _pulse_estimate(d, labels, acc * blm, fs, base)
     _jitter_estimate(d, turn)
+    _rest_estimate(d, sp, blm)
     _wall_estimate(d, rec, base)
     return FishParams.from_dict(d)
 
@@ -314,6 +319,19 @@ def _jitter_estimate(d: dict, turn: np.ndarray) -> None:
     p10 = float(np.percentile(turn, 10)) if turn.size else 0.0
     d["actuator"]["turn_jitter"] = (_clip("actuator", "turn_jitter", p10 / JITTER_P10)
                                     if p10 > 0 else 0.0)
+
+
+def _rest_estimate(d: dict, speed: np.ndarray, blm: float) -> None:
+    """Start rule of bout and rest (B1), into the preset dict ``d``: on where more than
+    REST_ON of the samples are at rest (slower than analysis.REST_BL_S), with the rest
+    speed the 10th percentile of the moving samples' speed; refinement moves it on the
+    share at rest."""
+    moving = speed[speed >= analysis.REST_BL_S]
+    if np.mean(speed < analysis.REST_BL_S) > REST_ON and moving.size:
+        d["glide"]["rest_speed"] = _clip("glide", "rest_speed",
+                                         float(np.percentile(moving, 10)) * blm)
+    else:
+        d["glide"]["rest_speed"] = 0.0
 
 
 def pulse_span(pulse: float, ramp: float) -> float:

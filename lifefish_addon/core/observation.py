@@ -33,12 +33,14 @@ def noise_sd(position: np.ndarray) -> float:
 
 def bridged(position: np.ndarray, tol: float = 1e-9) -> np.ndarray:
     """(T, N) True where a sample is missing or lies on the straight line the loader
-    drew across a short gap (zero second difference on both axes)."""
+    drew across a short gap (zero second difference on both axes, while moving: a fish
+    at rest, as ZebraZoom reports larvae between bouts, is seen, not bridged)."""
     p = np.asarray(position, dtype=float)[..., :2]
     out = ~np.isfinite(p).all(axis=-1)
     second = np.abs(p[2:] - 2.0 * p[1:-1] + p[:-2])
     scale = tol * (1.0 + np.abs(p[1:-1]))
-    out[1:-1] |= np.all(second <= scale, axis=-1)
+    moving = np.any(np.abs(p[2:] - p[1:-1]) > scale, axis=-1)
+    out[1:-1] |= np.all(second <= scale, axis=-1) & moving
     return out
 
 

@@ -111,6 +111,11 @@ class Glide(_Group):
     area_w: float = p(0.0006, 0.0, 100.0, "m^2", "Area S (rotation)",
                       "Representative area S for rotational drag D_w (eq. 14), from the "
                       "angular speed")
+    rest_speed: float = p(0.0, 0.0, 1.0, "m/s", "Rest Speed",
+                          "B1: bout and rest. A fish that glides, cruises or brakes "
+                          "slower than this stops and rests (no speed, no turn) until "
+                          "its next accelerate decision, as zebrafish larvae swim in "
+                          "discrete bouts (0 = off: the glide only slows)")
 
 
 @dataclass(frozen=True)

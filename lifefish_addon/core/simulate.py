@@ -139,6 +139,8 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         limit(s)
         if jitter.on:
             jitter.step(s, step)
+        if actuator.rest_on:  # B1: slow fish out of a bout rest
+            actuator.rest(s)
         move(s)  # layer 5: turn, fin (eqs. 17-18) and move
         constrain(s)
         take(s, step)

@@ -84,3 +84,24 @@ def test_roc_auc_and_balanced_accuracy_known_answers():
     yy = np.array([0, 0, 0, 0, 1, 1])
     assert discriminate.balanced_accuracy(yy, np.array([0, 0, 0, 1, 1, 0])) == \
         pytest.approx(0.625)
+
+
+def test_a_side_without_windows_is_refused_in_one_line_and_the_halves_row_says_so(
+        tmp_path):
+    """Tracks that end early (ZebraZoom's larvae) can leave a half without windows: a
+    comparison then says so, and the blind test still reports its other rows."""
+    require("sklearn", "scikit-learn")
+    rng = np.random.default_rng(0)
+    a = _sample(rng.normal(0.0, 1.0, (40, len(windows.FEATURES))), 8)
+    empty = _sample(np.zeros((0, len(windows.FEATURES))), 8)
+    with pytest.raises(ValueError, match="too few windows"):
+        discriminate.classify(a, empty)
+    from lifefish_addon.core import tracks
+    from tests.core.test_zebrazoom import LARVA_M
+    from tests.recordings import zebrazoom_example
+    rec = tracks.load_tracks(zebrazoom_example("example1", tmp_path), body_length_m=LARVA_M)
+    result = discriminate.blind_test(rec, [], window_s=2.0)
+    rows = {r["row"]: r for r in result["rows"]}
+    assert "too few windows" in rows[discriminate.HALVES_ROW]["raw"]["skipped"]
+    assert rows[discriminate.WALK_ROW]["raw"]["balanced_accuracy"]["mean"] > 0.6
+    assert "not made: too few windows" in discriminate.table_markdown(result)

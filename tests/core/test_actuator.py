@@ -191,3 +191,36 @@ def test_without_the_settle_the_same_turn_swings_every_step():
     rates, _ = _aim_left(settle=False)
     flips = np.count_nonzero(np.sign(rates[1:]) * np.sign(rates[:-1]) < 0)
     assert flips >= 10
+
+
+@pytest.mark.parametrize("module", [GLIDE, CRUISE, BRAKE])
+def test_b1_a_slow_fish_out_of_a_bout_rests(module):
+    act, s, _ = _acting(module, n=3, glide={"rest_speed": 0.01})
+    assert act.rest_on
+    s.speed[:] = [0.005, 0.02, 0.0099]
+    s.w[:] = 1.5
+    act.rest(s)
+    np.testing.assert_array_equal(s.speed, [0.0, 0.02, 0.0])
+    np.testing.assert_array_equal(s.w[:, [0, 2]], 0.0)  # no turn at rest
+    np.testing.assert_array_equal(s.w[:, 1], 1.5)
+
+
+def test_b1_an_accelerating_fish_does_not_rest_and_off_rests_none():
+    act, s, _ = _acting(ACCELERATE, n=2, glide={"rest_speed": 0.05})
+    s.speed[:] = 0.001
+    act.rest(s)
+    np.testing.assert_array_equal(s.speed, 0.001)
+    act, s, _ = _acting(GLIDE, n=2)
+    assert not act.rest_on
+
+
+def test_b1_rest_speed_gives_bout_and_rest_swimming():
+    fp = load_preset("zebrafish")
+    moving = run(fp, n=4, seconds=20.0, fps=30.0)
+    resting = run(fp.replace("glide", rest_speed=0.5 * fp.actuator.max_speed), n=4,
+                  seconds=20.0, fps=30.0)
+    def still(res):
+        step = np.linalg.norm(np.diff(res.position, axis=0), axis=-1)
+        return float(np.mean(step < 1e-9))
+    assert still(moving) < 0.01
+    assert still(resting) > 0.2  # frames where the fish did not move at all

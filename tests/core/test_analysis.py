@@ -425,3 +425,11 @@ def test_turn_rate_wall_share_and_group_metrics():
     g = analysis.group_metrics(pos, kin["velocity"])
     assert g["nn_distance_median"] == pytest.approx(1.0)
     assert g["polarisation_mean"] == pytest.approx(1.0)
+
+
+def test_rest_share_counts_the_samples_at_rest():
+    fs = 25.0
+    x = np.concatenate([np.zeros(100), np.arange(1, 301) * 2.0 / fs])  # rest, then 2 BL/s
+    pos = np.stack([x, np.zeros_like(x)], axis=-1)[:, None, :]
+    share = analysis.topview_metrics(pos, fs, None)["rest_share"]
+    assert abs(share - 0.25) < 0.02

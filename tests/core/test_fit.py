@@ -264,3 +264,16 @@ def test_the_jitter_starts_from_the_slowest_turns():
     fit._jitter_estimate(d, np.concatenate([np.zeros(300), turn[:1000]]))
     assert d["actuator"]["turn_jitter"] == 0.0
     assert ("actuator", "turn_jitter", "turn_rate_p10", +1) in fit.CORRECTIONS
+
+
+def test_bout_and_rest_starts_where_the_recording_rests():
+    """B1's start rule: on where more than REST_ON of the samples are at rest, with
+    the moving samples' 10th percentile as the rest speed; off otherwise."""
+    moving = np.random.default_rng(1).uniform(1.0, 3.0, 1000)  # BL/s
+    d = {"glide": {}}
+    fit._rest_estimate(d, np.concatenate([np.zeros(1000), moving]), 0.004)
+    assert d["glide"]["rest_speed"] == pytest.approx(0.004 * np.percentile(moving, 10))
+    fit._rest_estimate(d, np.concatenate([np.zeros(100), moving]), 0.004)
+    assert d["glide"]["rest_speed"] == 0.0
+    assert ("glide", "rest_speed", "rest_share", +1) in fit.CORRECTIONS
+    assert fit.mismatch("rest_share", 0.5, 0.7) == pytest.approx(2.0)

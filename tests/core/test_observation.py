@@ -57,3 +57,10 @@ def test_observe_matches_the_recordings_noise_and_gaps():
     # a simulation already as noisy as the recording gets no more
     _, none = observation.observe(rec, rec, FPS, np.random.default_rng(4))
     assert none == 0.0
+
+
+def test_a_fish_at_rest_is_seen_not_bridged():
+    pos = _circles(300, 1)
+    pos[100:200, 0] = pos[100, 0]  # rests, held where it stopped (ZebraZoom's rests)
+    gaps = observation.bridged(pos)
+    assert not gaps[100:200, 0].any()
