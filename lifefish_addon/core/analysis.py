@@ -547,6 +547,8 @@ def topview_metrics(position: np.ndarray, fs: float,
         if np.isfinite(kin["turn_rate"]).any() else math.nan,
         "turn_rate_p10": float(np.nanpercentile(kin["turn_rate"], 10))
         if np.isfinite(kin["turn_rate"]).any() else math.nan,
+        "turn_rate_p90": float(np.nanpercentile(kin["turn_rate"], 90))
+        if np.isfinite(kin["turn_rate"]).any() else math.nan,
         "burst_rate": burst_rate(kin["speed"], fs),
         "rest_share": float(np.mean(sp < REST_BL_S)) if sp.size else math.nan,
         "spectrum_slope": loglog_slope(freqs, power, spectrum_band(fs)),

@@ -224,3 +224,16 @@ def test_b1_rest_speed_gives_bout_and_rest_swimming():
         return float(np.mean(step < 1e-9))
     assert still(moving) < 0.01
     assert still(resting) > 0.2  # frames where the fish did not move at all
+
+
+def test_a_larger_body_radius_turns_less_sharply():
+    """Eq. 9's inertia m r^2: the fit lowers the sharpest turns (turn_rate_p90) by it."""
+    from lifefish_addon.core import analysis
+
+    fp = load_preset("zebrafish")
+
+    def p90(radius):
+        res = run(fp.replace("accelerate", body_radius=radius), n=4, seconds=15.0, fps=30.0)
+        pos = res.position[:, :, :2] / fp.fin.body_length
+        return analysis.topview_metrics(pos, 30.0, None)["turn_rate_p90"]
+    assert p90(0.2) < 0.6 * p90(0.05)

@@ -433,3 +433,13 @@ def test_rest_share_counts_the_samples_at_rest():
     pos = np.stack([x, np.zeros_like(x)], axis=-1)[:, None, :]
     share = analysis.topview_metrics(pos, fs, None)["rest_share"]
     assert abs(share - 0.25) < 0.02
+
+
+def test_turn_rate_p90_of_two_turning_speeds():
+    """Fish circling at 0.5 and at 2 rad/s: the 90th percentile is the faster's turn."""
+    fs, r = 20.0, 4.0
+    t = np.arange(400) / fs
+    fish = [np.stack([r * np.cos(w * t), r * np.sin(w * t)], axis=-1) for w in (0.5, 2.0)]
+    m = analysis.topview_metrics(np.stack(fish, axis=1), fs, None)
+    assert m["turn_rate_p90"] == pytest.approx(2.0, rel=1e-3)
+    assert m["turn_rate_p10"] == pytest.approx(0.5, rel=1e-3)

@@ -264,6 +264,9 @@ def test_the_jitter_starts_from_the_slowest_turns():
     fit._jitter_estimate(d, np.concatenate([np.zeros(300), turn[:1000]]))
     assert d["actuator"]["turn_jitter"] == 0.0
     assert ("actuator", "turn_jitter", "turn_rate_p10", +1) in fit.CORRECTIONS
+    # the sharpest turns (the blind test's giveaway) by the inertia: a larger body
+    # radius turns more slowly
+    assert ("accelerate", "body_radius", "turn_rate_p90", -1) in fit.CORRECTIONS
 
 
 def test_bout_and_rest_starts_where_the_recording_rests():
