@@ -94,8 +94,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="a food point in world metres (repeatable)")
     s.add_argument("--out", required=True, help="output .npz path")
     a = sub.add_parser("analyze", help="metrics.json and figures from a simulation .npz or "
-                       "a recording (.npy / .csv)")
-    a.add_argument("npz", help="simulation .npz, idtracker.ai .npy or track,frame,x,y .csv")
+                       "a recording (.npy, .csv or ZebraZoom results .txt)")
+    a.add_argument("npz", help="simulation .npz, idtracker.ai .npy, track,frame,x,y .csv or "
+                   "ZebraZoom results .txt")
     a.add_argument("--out", required=True, help="output folder")
     a.epilog = ("Without matplotlib only metrics.json is written: a note says the figures "
                 "were skipped, exit status 0.")

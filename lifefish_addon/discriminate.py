@@ -365,8 +365,8 @@ def run(args, track_kwargs: dict[str, Any], default: str) -> dict[str, Any]:
     sklearn_parts()
     recs = [p for p in args.inputs if not p.lower().endswith(".npz")]
     if len(recs) != 1:
-        raise ValueError(f"--discriminate needs exactly one recording (.npy / .csv) "
-                         f"among the inputs, got {len(recs)}")
+        raise ValueError(f"--discriminate needs exactly one recording (.npy, .csv or "
+                         f"ZebraZoom .txt) among the inputs, got {len(recs)}")
     if not (args.window_s > 0 and args.stride_s > 0):
         raise ValueError("--window-s and --stride-s: must be positive seconds")
     rec = load_tracks(recs[0], **track_kwargs)
