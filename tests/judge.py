@@ -37,10 +37,12 @@ def missed(params: FishParams, rec: Recording, stats, seeds=SEEDS) -> dict[str, 
 
 
 # Within tolerance now (fit on the first half, simulated against the second half) with
-# the fish kept off the walls (tests/validation/test_half_split.py). (The small
+# the fish kept off the walls (tests/validation/test_half_split.py); on the large one the
+# sharpest turns too, since the fit matches turn_rate_p90 by the body radius. (The small
 # recording's bursts are left out: its halves differ by 1.3 tolerances, 0.98 against
 # 0.67 per second, so the half-split check would skip them anyway.)
 REACHABLE = {
-    LARGE: ("speed_median", "speed_cv", "burst_rate", "spectrum_slope", "wall_share"),
+    LARGE: ("speed_median", "speed_cv", "burst_rate", "spectrum_slope", "wall_share",
+            "turn_rate_p90"),
     SMALL: ("speed_median", "speed_cv", "turn_rate_median", "spectrum_slope"),
 }
