@@ -164,8 +164,8 @@ def classify(a: Sample, b: Sample, *, same_fish: bool = False, seed: int = 0,
     sk = sklearn_parts()
     x = np.concatenate([a.x, b.x])
     y = np.r_[np.zeros(len(a.x), int), np.ones(len(b.x), int)]
-    groups = _groups(a, b, same_fish) if min(len(a.x), len(b.x)) else np.zeros(0)
-    if np.unique(groups).size < FOLDS or min(len(a.x), len(b.x)) < FOLDS:
+    groups = _groups(a, b, same_fish) if min(len(a.x), len(b.x)) >= FOLDS else None
+    if groups is None or np.unique(groups).size < FOLDS:
         raise ValueError(f"too few windows for {FOLDS} folds ({len(a.x)} against "
                          f"{len(b.x)}): use a longer recording or a shorter --window-s")
     split = sk["folds"](n_splits=FOLDS, shuffle=True, random_state=seed)

@@ -19,14 +19,16 @@ CACHE = fetch_recordings.CACHE
 SMALL = "test_trajectories_idtrackerai_with_border.npy"  # 8 fish, 28 fps, round arena
 LARGE = "trajectories_with_points.npy"  # 15 fish, 32 fps, large arena
 PLAIN = "test_trajectories.npy"  # a bare (T, N, 2) array without frame rate
+LARVA_M = 0.004  # body length of ZebraZoom's larvae (5-7 days old: about 4 mm)
 
 
-def wheel() -> Path:
-    """The cached wheel, downloaded on first use; skips the test if that fails."""
+def wheel(package: str = "trajectorytools") -> Path:
+    """The cached wheel of ``package``, downloaded on first use; skips the test if that
+    fails."""
     try:
-        return fetch_recordings.wheel()
+        return fetch_recordings.wheel(CACHE, package)
     except OSError as e:
-        missing("recordings", f"the trajectorytools wheel is not available ({e}); it is "
+        missing("recordings", f"the {package} wheel is not available ({e}); it is "
                 "downloaded with pip on first use (python3 tools/fetch_recordings.py)")
 
 
@@ -39,9 +41,5 @@ def recording(name: str, folder: Path) -> Path:
 def zebrazoom_example(example: str, folder: Path) -> Path:
     """ZebraZoom's ``example`` (larvae in 12 wells) from the zebrazoom wheel, extracted
     into ``folder``; skips the test without network and cache."""
-    try:
-        fetch_recordings.wheel(CACHE, "zebrazoom")
-    except OSError as e:
-        missing("recordings", f"the zebrazoom wheel is not available ({e}); it is "
-                "downloaded with pip on first use (python3 tools/fetch_recordings.py)")
+    wheel("zebrazoom")
     return fetch_recordings.extract_zebrazoom(example, folder)

@@ -538,17 +538,18 @@ def topview_metrics(position: np.ndarray, fs: float,
     sp = kin["speed"][np.isfinite(kin["speed"])]
     acc = kin["acceleration"]
     freqs, power = position_spectrum(pos, fs)
+    turn = kin["turn_rate"]
+    turned = bool(np.isfinite(turn).any())
+    turn_median = float(np.nanmedian(turn)) if turned else math.nan
+    turn_p10, turn_p90 = ((float(v) for v in np.nanpercentile(turn, [10, 90])) if turned
+                          else (math.nan, math.nan))
     out: dict[str, Any] = {
         "speed_median": float(np.median(sp)) if sp.size else math.nan,
         "speed_cv": float(sp.std() / sp.mean()) if sp.size and sp.mean() > 0 else math.nan,
         "accel_skewness": skewness(acc),
         "accel_kurtosis": kurtosis(acc),
-        "turn_rate_median": float(np.nanmedian(kin["turn_rate"]))
-        if np.isfinite(kin["turn_rate"]).any() else math.nan,
-        "turn_rate_p10": float(np.nanpercentile(kin["turn_rate"], 10))
-        if np.isfinite(kin["turn_rate"]).any() else math.nan,
-        "turn_rate_p90": float(np.nanpercentile(kin["turn_rate"], 90))
-        if np.isfinite(kin["turn_rate"]).any() else math.nan,
+        "turn_rate_median": turn_median, "turn_rate_p10": turn_p10,
+        "turn_rate_p90": turn_p90,
         "burst_rate": burst_rate(kin["speed"], fs),
         "rest_share": float(np.mean(sp < REST_BL_S)) if sp.size else math.nan,
         "spectrum_slope": loglog_slope(freqs, power, spectrum_band(fs)),

@@ -71,11 +71,11 @@ def _bouts(d: dict, source: str) -> list[list[dict]]:
     return tracks
 
 
-def _track(bouts: list[dict], frames: int, first: int, source: str) -> np.ndarray:
-    """(frames, 2) head positions: the bouts' frames, held at rest between bouts."""
-    out = np.full((frames, 2), np.nan)
-    last_end, last_xy = None, None
-    for b in sorted(bouts, key=lambda b: b.get("BoutStart", 0)):
+def _parsed(bouts: list[dict], first: int, source: str) -> list[tuple[int, int, np.ndarray]]:
+    """Each bout as (first frame, last frame, head positions (frames, 2)), frames
+    counted from ``first``, in order."""
+    out = []
+    for b in bouts:
         try:
             a, e = int(b["BoutStart"]) - first, int(b["BoutEnd"]) - first
             xy = np.column_stack([np.asarray(b["HeadX"], float), np.asarray(b["HeadY"], float)])
@@ -85,16 +85,24 @@ def _track(bouts: list[dict], frames: int, first: int, source: str) -> np.ndarra
         if a < 0 or e < a or len(xy) != e - a + 1:
             raise ZebraZoomError(f"{source}: bout {a + first}-{e + first} has {len(xy)} "
                                  "head positions; need one per frame")
-        if last_end is not None and a > last_end + 1:
-            out[last_end + 1:a] = last_xy  # rest between bouts
+        out.append((a, e, xy))
+    return sorted(out, key=lambda bout: bout[0])
+
+
+def _track(bouts: list[tuple[int, int, np.ndarray]], frames: int) -> np.ndarray:
+    """(frames, 2) head positions: the bouts' frames, held at rest between bouts."""
+    out = np.full((frames, 2), np.nan)
+    for k, (a, e, xy) in enumerate(bouts):
         out[a:e + 1] = xy
-        last_end, last_xy = e, xy[-1]
+        if k + 1 < len(bouts):
+            out[e + 1:bouts[k + 1][0]] = xy[-1]  # rest until the next bout
     return out
 
 
 def read_results(path: Path, fps: float | None) -> tuple[np.ndarray, float | None,
-                                                        float | None, np.ndarray]:
-    """(positions (T, N, 2), fps, mm per file unit or None, arena box polygon)."""
+                                                        float | None, np.ndarray | None]:
+    """(positions (T, N, 2), fps, mm per file unit or None, the well's box polygon, or
+    None without well sizes: the loader then takes the tracks' bounding box)."""
     try:
         d: Any = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as e:
@@ -104,17 +112,15 @@ def read_results(path: Path, fps: float | None) -> tuple[np.ndarray, float | Non
     cfg = _config(path)
     fps = fps if fps is not None else _positive(cfg, "videoFPS")
     mm = _positive(cfg, "videoPixelSize")
-    first = int(d.get("firstFrame", 1)) if isinstance(d.get("firstFrame", 1), int) else 1
-    tracks = _bouts(d, path.name)
-    frames = max(int(b.get("BoutEnd", 0)) for t in tracks for b in t) - first + 1
-    pos = np.stack([_track(t, frames, first, path.name) for t in tracks], axis=1)
+    first = d.get("firstFrame", 1)
+    first = first if isinstance(first, int) else 1
+    tracks = [_parsed(t, first, path.name) for t in _bouts(d, path.name)]
+    frames = max(bout[1] for t in tracks for bout in t) + 1
+    pos = np.stack([_track(t, frames) for t in tracks], axis=1)
     sizes = [(w.get("lengthX"), w.get("lengthY")) for w in d.get("wellPositions", [])
              if isinstance(w, dict)]
     sizes = [s for s in sizes if all(isinstance(v, (int, float)) and v > 0 for v in s)]
-    if sizes:
-        wx, wy = np.max(np.asarray(sizes, float), axis=0)
-        arena = np.array([[0.0, 0.0], [wx, 0.0], [wx, wy], [0.0, wy]])
-    else:
-        lo, hi = np.nanmin(pos.reshape(-1, 2), axis=0), np.nanmax(pos.reshape(-1, 2), axis=0)
-        arena = np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
-    return pos, fps, mm, arena
+    if not sizes:
+        return pos, fps, mm, None
+    wx, wy = np.max(np.asarray(sizes, float), axis=0)
+    return pos, fps, mm, np.array([[0.0, 0.0], [wx, 0.0], [wx, wy], [0.0, wy]])

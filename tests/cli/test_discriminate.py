@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from lifefish_addon import cli, discriminate
-from lifefish_addon.core import windows
+from lifefish_addon.core import tracks, windows
 from tests.optional import require
+from tests.recordings import LARVA_M, zebrazoom_example
 
 
 def _sample(x: np.ndarray, n_fish: int) -> discriminate.Sample:
@@ -96,9 +97,6 @@ def test_a_side_without_windows_is_refused_in_one_line_and_the_halves_row_says_s
     empty = _sample(np.zeros((0, len(windows.FEATURES))), 8)
     with pytest.raises(ValueError, match="too few windows"):
         discriminate.classify(a, empty)
-    from lifefish_addon.core import tracks
-    from tests.core.test_zebrazoom import LARVA_M
-    from tests.recordings import zebrazoom_example
     rec = tracks.load_tracks(zebrazoom_example("example1", tmp_path), body_length_m=LARVA_M)
     result = discriminate.blind_test(rec, [], window_s=2.0)
     rows = {r["row"]: r for r in result["rows"]}

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from lifefish_addon.core import rng
+from lifefish_addon.core import analysis, rng
 from lifefish_addon.core.actuator import Actuator
 from lifefish_addon.core.params import FishParams, load_preset
 from lifefish_addon.core.state import ACCELERATE, BRAKE, CRUISE, GLIDE, School
@@ -228,8 +228,6 @@ def test_b1_rest_speed_gives_bout_and_rest_swimming():
 
 def test_a_larger_body_radius_turns_less_sharply():
     """Eq. 9's inertia m r^2: the fit lowers the sharpest turns (turn_rate_p90) by it."""
-    from lifefish_addon.core import analysis
-
     fp = load_preset("zebrafish")
 
     def p90(radius):

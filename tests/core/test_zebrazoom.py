@@ -11,9 +11,7 @@ import pytest
 
 from lifefish_addon import cli
 from lifefish_addon.core import tracks, zebrazoom
-from tests.recordings import zebrazoom_example
-
-LARVA_M = 0.004  # a 5-7 day zebrafish larva is about 4 mm long
+from tests.recordings import LARVA_M, zebrazoom_example
 
 
 def bout(start, xs, ys):
