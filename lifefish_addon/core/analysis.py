@@ -346,6 +346,7 @@ SPECTRUM_BAND_HZ: tuple[float, float] = (0.2, 6.0)
 SPECTRUM_MAX_FPS_SHARE: float = 0.4
 WALL_BL: float = 1.0
 BURST_PROMINENCE_STD: float = 0.5
+BURST_INTERVALS_MIN: int = 10
 REST_BL_S = 0.1  # slower than this (BL/s) a fish is at rest (rest_share)
 
 
@@ -420,24 +421,39 @@ def _runs(valid: np.ndarray, min_len: int) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[0::2], edges[1::2]) if b - a >= min_len]
 
 
-def burst_rate(speed: np.ndarray, fs: float) -> float:
-    """Speed peaks per second with prominence >= BURST_PROMINENCE_STD x the speed's std.
-
-    ``speed`` is (T, N); peaks are found in each unbroken run of finite samples and the
-    count divided by the total duration of those runs.
-    """
+def burst_peaks(speed: np.ndarray) -> list[np.ndarray]:
+    """Per unbroken run of finite samples (of each fish of ``speed`` (T, N)): the sample
+    indices of its bursts, the speed peaks with prominence >= BURST_PROMINENCE_STD x the
+    speed's std, and the run's length."""
     s = np.asarray(speed, dtype=float)
     fin = s[np.isfinite(s)]
-    if fin.size < 3:
-        return math.nan
-    threshold = BURST_PROMINENCE_STD * float(fin.std())
-    count, samples = 0, 0
+    threshold = BURST_PROMINENCE_STD * float(fin.std()) if fin.size else math.inf
+    out = []
     for k in range(s.shape[1]):
         for a, b in _runs(np.isfinite(s[:, k]), 3):
             run = s[a:b, k]
-            count += int(np.sum(peak_prominences(run, local_maxima(run)) >= threshold))
-            samples += b - a
-    return float(count * fs / samples) if samples else math.nan
+            peaks = local_maxima(run)
+            out.append((peaks[peak_prominences(run, peaks) >= threshold], b - a))
+    return out
+
+
+def burst_rate(speed: np.ndarray, fs: float) -> float:
+    """Bursts (``burst_peaks``) per second: their count over the runs' total duration."""
+    if np.count_nonzero(np.isfinite(speed)) < 3:
+        return math.nan
+    runs = burst_peaks(speed)
+    samples = sum(n for _, n in runs)
+    return float(sum(p.size for p, _ in runs) * fs / samples) if samples else math.nan
+
+
+def burst_interval_cv(speed: np.ndarray) -> float:
+    """Coefficient of variation of the time between successive bursts (``burst_peaks``)
+    of one fish's run: about 1 for bursts at random (a Poisson process), 0 for a
+    strict beat. NaN with fewer than BURST_INTERVALS_MIN intervals."""
+    gaps = np.concatenate([np.diff(p) for p, _ in burst_peaks(speed)] or [np.empty(0)])
+    if gaps.size < BURST_INTERVALS_MIN:
+        return math.nan
+    return float(gaps.std() / gaps.mean())
 
 
 def welch(x: np.ndarray, fs: float, nperseg: int = WELCH_SEGMENT) -> tuple[np.ndarray, ...]:
@@ -551,6 +567,7 @@ def topview_metrics(position: np.ndarray, fs: float,
         "turn_rate_median": turn_median, "turn_rate_p10": turn_p10,
         "turn_rate_p90": turn_p90,
         "burst_rate": burst_rate(kin["speed"], fs),
+        "burst_interval_cv": burst_interval_cv(kin["speed"]),
         "rest_share": float(np.mean(sp < REST_BL_S)) if sp.size else math.nan,
         "spectrum_slope": loglog_slope(freqs, power, spectrum_band(fs)),
         "wall_share": wall_share(pos, arena) if arena is not None else math.nan,

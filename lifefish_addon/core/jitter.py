@@ -11,8 +11,6 @@ in its stationary distribution.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from . import rng
@@ -21,13 +19,6 @@ from .traits import Traits
 
 _SLOTS = (16, 17)  # the jitter's two uniforms per step (Box-Muller)
 _START = 1 << 41  # counter of the stationary start draw
-
-
-def normal(keys: np.ndarray, counter: int) -> np.ndarray:
-    """Standard normal draws, one per key, for this counter (Box-Muller)."""
-    u1 = rng.uniform(keys, counter, _SLOTS[0])
-    u2 = rng.uniform(keys, counter, _SLOTS[1])
-    return np.sqrt(-2.0 * np.log1p(-u1)) * np.cos(2.0 * math.pi * u2)
 
 
 class Jitter:
@@ -39,10 +30,10 @@ class Jitter:
         self.keys, self.dt = keys, dt
         self.a = np.exp(-dt / tau)
         self.b = sd * np.sqrt(1.0 - self.a * self.a)
-        self.rate = sd * normal(keys, _START) if self.on else np.zeros(len(keys))
+        self.rate = sd * rng.normal(keys, _START, _SLOTS) if self.on else np.zeros(len(keys))
 
     def step(self, s: School, step: int) -> None:
         """Advance the yaw rate one step and turn the heading by it."""
         self.rate *= self.a
-        self.rate += self.b * normal(self.keys, step)
+        self.rate += self.b * rng.normal(self.keys, step, _SLOTS)
         s.yaw += self.rate * self.dt

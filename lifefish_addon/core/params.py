@@ -61,7 +61,14 @@ class Selection(_Group):
     """Stage 1: the Markov chain over the four motion modules (paper 3.2)."""
 
     decision_interval: float = p(0.25, 0.005, 10.0, "s", "Decision Interval",
-                                 "Time between two module selections of the Markov chain")
+                                 "Time between two module selections of the Markov chain "
+                                 "(the mean time, with a rhythm variety)")
+    interval_cv: float = p(0.0, 0.0, 2.0, "", "Rhythm Variety",
+                           "Burst-and-coast rhythm (B2): each decision interval is drawn "
+                           "log-normal with the decision interval as its mean and this "
+                           "coefficient of variation, so bursts come in a loose beat "
+                           "rather than at a Markov chain's random (geometric) spacing; "
+                           "0 = every interval the same, as the paper")
     free_matrix: tuple = matrix(_FREE, "Free Swimming",
                                 "Transition probabilities p(next given current) in free swimming")
     target_matrix: tuple = matrix(_TARGET, "Target-Oriented",

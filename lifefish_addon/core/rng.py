@@ -7,6 +7,8 @@ they are drawn. The mixer is SplitMix64's finaliser over a Weyl sequence.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _GAMMA = np.uint64(0x9E3779B97F4A7C15)
@@ -35,3 +37,10 @@ def uniform(keys: np.ndarray, counter: np.ndarray | int, slot: int) -> np.ndarra
 def symmetric(keys: np.ndarray, counter: np.ndarray | int, slot: int) -> np.ndarray:
     """Uniform floats in [-1, 1): the paper's R(a) is a * symmetric(...)."""
     return 2.0 * uniform(keys, counter, slot) - 1.0
+
+
+def normal(keys: np.ndarray, counter: np.ndarray | int, slots: tuple[int, int]) -> np.ndarray:
+    """Standard normal floats, one per key, from the uniforms of two slots (Box-Muller)."""
+    u1 = uniform(keys, counter, slots[0])
+    u2 = uniform(keys, counter, slots[1])
+    return np.sqrt(-2.0 * np.log1p(-u1)) * np.cos(2.0 * math.pi * u2)

@@ -3,6 +3,10 @@
 Stage 1: the next module (accelerate, glide, cruise, brake) is drawn from the Markov
 chain of the current mode (free or target-oriented). Stage 2: the module's random
 draws R(a_theta) and R(a_phi), held until the next selection.
+
+B2, the rhythm: with a rhythm variety c > 0 the time to the next decision is
+T exp(sigma z - sigma^2 / 2), sigma^2 = ln(1 + c^2), z a standard normal of the fish's
+decision stream: log-normal with mean T (the decision interval) and CV c.
 """
 
 from __future__ import annotations
@@ -13,6 +17,8 @@ from . import rng
 from .state import ACCELERATE, MODULE_ROW, School
 from .traits import Traits
 
+_RHYTHM_SLOTS = (18, 19)  # the rhythm's two uniforms per decision (Box-Muller)
+
 
 class Selection:
     """The Markov chains, the decision interval and every decision's draws."""
@@ -21,8 +27,10 @@ class Selection:
         self.keys = keys
         self.cum = P.cum  # cumulative transition rows (N, mode, from, to)
         self.a_theta, self.a_phi = P.accelerate.a_theta, P.accelerate.a_phi
-        self.interval_steps = np.maximum(1, np.round(P.selection.decision_interval / dt)
-                                         ).astype(np.int64)
+        self.mean_steps = P.selection.decision_interval / dt
+        self.interval_steps = np.maximum(1, np.round(self.mean_steps)).astype(np.int64)
+        self.sigma = np.sqrt(np.log1p(P.selection.interval_cv ** 2))  # B2
+        self.rhythm = bool(np.any(self.sigma > 0))
         # Every decision's three draws (module, R(a_theta), R(a_phi)), made up front: a
         # draw depends only on the fish and its decision count, never on when it is taken.
         self.n_draws = int(total_steps // self.interval_steps.min()) + 2
@@ -37,6 +45,16 @@ class Selection:
             return self.draws[:, idx, cd]
         kd = self.keys[idx]  # more decisions than planned (startles): draw these directly
         return rng.uniform(kd, cd, 0), rng.symmetric(kd, cd, 1), rng.symmetric(kd, cd, 2)
+
+    def _interval(self, idx: np.ndarray, cd: np.ndarray) -> np.ndarray:
+        """Steps to these fish's next decision: the decision interval, or with a rhythm
+        variety its log-normal draw (B2), at least one step."""
+        if not self.rhythm:
+            return self.interval_steps[idx]
+        sig = self.sigma[idx]
+        z = rng.normal(self.keys[idx], cd, _RHYTHM_SLOTS)
+        steps = self.mean_steps[idx] * np.exp(sig * z - 0.5 * sig * sig)
+        return np.maximum(1, np.round(steps)).astype(np.int64)
 
     def decide(self, s: School, step: int) -> None:
         """Stages 1 and 2 for the fish whose decision falls on this step."""
@@ -54,8 +72,8 @@ class Selection:
         s.burst[idx] = False
         s.r_theta[idx] = self.a_theta[idx] * s_theta  # stage 2: R(a_theta), R(a_phi)
         s.r_phi[idx] = self.a_phi[idx] * s_phi
+        s.next_decision[idx] += self._interval(idx, cd)
         s.decision_count[idx] += 1
-        s.next_decision[idx] += self.interval_steps[idx]
         s.next_due = int(s.next_decision.min())
         s.X[MODULE_ROW] = s.module
         np.equal(s.module, ACCELERATE, out=s.acc)

@@ -401,6 +401,28 @@ def test_burst_rate_of_a_periodic_speed():
     assert analysis.burst_rate(speed, fs) == pytest.approx(1.5, rel=0.05)
 
 
+def _bursts_at(times: np.ndarray, fs: float, seconds: float) -> np.ndarray:
+    """A speed trace (T, 1): 2 BL/s with a 0.1 s burst to 6 BL/s at each time."""
+    t = np.arange(int(seconds * fs)) / fs
+    speed = 2.0 + sum(4.0 * np.exp(-0.5 * ((t - b) / 0.05) ** 2) for b in times)
+    return speed[:, None]
+
+
+def test_burst_interval_cv_tells_a_beat_from_bursts_at_random():
+    """B2's statistic: bursts on a strict beat have a CV near 0, bursts spaced at
+    random (exponential gaps, at least 0.3 s apart) near 1, a loose beat in between;
+    fewer than BURST_INTERVALS_MIN intervals give NaN."""
+    fs, rng = 50.0, np.random.default_rng(4)
+    beat = np.arange(0.5, 60.0, 0.5)
+    assert analysis.burst_interval_cv(_bursts_at(beat, fs, 61.0)) < 0.05
+    loose = np.cumsum(rng.lognormal(np.log(0.6), 0.3, 100))
+    assert analysis.burst_interval_cv(_bursts_at(loose, fs, loose[-1] + 1)) == \
+        pytest.approx(0.3, abs=0.08)
+    spaced = np.cumsum(0.3 + rng.exponential(1.5, 100))
+    assert analysis.burst_interval_cv(_bursts_at(spaced, fs, spaced[-1] + 1)) > 0.7
+    assert np.isnan(analysis.burst_interval_cv(_bursts_at(beat[:5], fs, 4.0)))
+
+
 def test_welch_slope_of_a_random_walk():
     rng = np.random.default_rng(3)
     walk = np.cumsum(rng.standard_normal((20_000, 1, 2)), axis=0)

@@ -7,7 +7,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from lifefish_addon.core import params, rng
-from lifefish_addon.core.jitter import Jitter, normal
+from lifefish_addon.core.jitter import Jitter
 from tests.simulation import open_water
 
 
@@ -35,11 +35,6 @@ def test_the_jitter_has_the_stated_sd_and_correlation_time():
     acf = np.mean(x[:-lag] * x[lag:]) / np.mean(x * x)
     assert abs(acf - math.exp(-1.0)) < 0.05
     assert np.allclose(yaw, x.sum(axis=0) * dt, rtol=1e-9, atol=1e-12)  # the heading turns
-
-
-def test_normal_draws_are_standard():
-    z = normal(rng.fish_keys(1, np.arange(20000)), 7)
-    assert abs(z.mean()) < 0.03 and abs(z.std() - 1.0) < 0.03
 
 
 def test_each_fish_jitters_on_its_own_stream():

@@ -8,6 +8,13 @@ from lifefish_addon.core.params import load_preset
 from tests.simulation import run
 
 
+def test_normal_draws_are_standard_and_differ_by_slot_pair():
+    keys = rng.fish_keys(1, np.arange(20000))
+    z = rng.normal(keys, 7, (16, 17))
+    assert abs(z.mean()) < 0.03 and abs(z.std() - 1.0) < 0.03
+    assert abs(np.mean(z * rng.normal(keys, 7, (18, 19)))) < 0.03  # independent pairs
+
+
 def test_draws_are_uniform_in_their_ranges_and_pure_functions_of_key_counter_and_slot():
     keys = rng.fish_keys(3, np.arange(1000))
     assert len(set(keys.tolist())) == 1000

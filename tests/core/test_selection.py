@@ -92,3 +92,37 @@ def test_the_same_fish_and_decision_draw_the_same_whatever_the_school():
     small.decide(s_small, 0)
     np.testing.assert_array_equal(s_big.module[:30], s_small.module)
     np.testing.assert_array_equal(s_big.r_phi[:30], s_small.r_phi)
+
+
+def _intervals(cv: float, interval: float = 0.5, n: int = 2000, steps: int = 1200):
+    """Seconds between the first five decisions of ``n`` fish with rhythm variety
+    ``cv`` (B2), pooled over the fish (the first few: a run's end would cut the long
+    intervals short)."""
+    fish = [load_preset("p4").replace("selection", decision_interval=interval,
+                                      interval_cv=cv)] * n
+    keys = rng.fish_keys(3, np.arange(n))
+    sel, s = Selection(per_fish(fish, keys), keys, 1 / 60, steps), School(n, 0)
+    times = [[] for _ in range(n)]
+    for step in range(steps):
+        due = np.flatnonzero(s.next_decision == step)
+        if due.size:
+            sel.decide(s, step)
+            for i in due:
+                times[i].append(step)
+    assert min(len(t) for t in times) >= 5
+    return np.concatenate([np.diff(t[:5]) for t in times]) / 60.0
+
+
+def test_the_rhythm_draws_intervals_of_the_stated_mean_and_variety():
+    """B2: without a rhythm variety every interval is the decision interval; with one
+    the intervals have that mean and coefficient of variation (within 5%, over 8000
+    intervals; the 60 Hz rounding adds at most half a step), and each fish draws its
+    own."""
+    fixed = _intervals(0.0)
+    np.testing.assert_allclose(fixed, 0.5, atol=1e-12)
+    for cv in (0.3, 0.8):
+        x = _intervals(cv)
+        assert abs(x.mean() / 0.5 - 1.0) < 0.05, (cv, x.mean())
+        assert abs(x.std() / x.mean() / cv - 1.0) < 0.05, (cv, x.std() / x.mean())
+        assert np.all(x >= 1 / 60 - 1e-12)
+        assert np.unique(x).size > 20  # the fish do not share one beat
