@@ -209,8 +209,9 @@ def simulate_like(rec: Recording, params, seed: int) -> tuple[np.ndarray, np.nda
 
 # ------------------------------------------------------------------------ the rows
 OBSERVATION = ("observed: white Gaussian position noise raising the simulation's noise "
-               "estimate to the recording's (ballistic MSD intercept at 1 and 2 frames), "
-               "at the recording's frame rate, with its gaps (bridged as the loader does)")
+               "estimate to the recording's (the position spectrum's floor at the top "
+               "quarter of the band), at the recording's frame rate, with its gaps "
+               "(bridged as the loader does)")
 
 
 @dataclass
@@ -264,7 +265,7 @@ def blind_test(rec: Recording, candidates: list[Candidate], *, span: tuple | Non
             "span_s": [0.0, rec.duration_s] if span is None else list(span),
             "window_s": window_s, "stride_s": stride_s or window_s,
             "rate_hz": windows.RATE_HZ, "folds": FOLDS, "features": list(names),
-            "noise_sd_bl": observation.noise_sd(part.position),
+            "noise_sd_bl": observation.noise_sd(part.position, part.fps),
             "observation_model": OBSERVATION, "rows": rows}
 
 

@@ -1,14 +1,17 @@
 """The observation model of the blind test (issue 18): a simulation seen as the tracker
 saw the fish.
 
-A tracker reports the true position plus a small error. Its level is estimated from the
-positions themselves, per axis, at the recording's own frame rate: over one and two
-frames a swimming fish moves ballistically, so the mean squared displacement is
-MSD(k) = 2 s^2 + k^2 v^2 and the white error's variance is s^2 = (4 MSD(1) - MSD(2)) / 6
-(``noise_sd``). The same estimate of a simulation holds what the motion itself
-contributes, so the simulation gets white Gaussian noise of variance s_rec^2 - s_sim^2
-(at least 0) and the recording's gaps: its untracked samples, and the short gaps the
-loader bridged by straight lines, bridged the same way (``observe``).
+A tracker reports the true position plus a small error. Its level is read from the
+position spectrum's floor, per axis, at the recording's own frame rate: a swimming
+fish's spectrum falls as about f^-4, so at the top of the band (FLOOR_BAND of the
+Nyquist frequency) what is left is the tracker's white error, whose one-sided density is
+2 s^2 / fps (``noise_sd``; an upper bound, the motion adds a little). The same estimate of
+a simulation holds what its motion contributes there, so the simulation gets white
+Gaussian noise of variance s_rec^2 - s_sim^2 (at least 0) and the recording's gaps: its
+untracked samples, and the short gaps the loader bridged by straight lines, bridged the
+same way (``observe``). (An estimate from the mean squared displacement at one and two
+frames read the fish's own fast turns as noise: 0.022 BL on the 15-fish recording,
+twice its floor, docs/REAL_FISH.md.)
 """
 
 from __future__ import annotations
@@ -17,18 +20,30 @@ import math
 
 import numpy as np
 
-from . import tracks
+from . import analysis, tracks
+
+FLOOR_SEGMENT: int = 64  # samples per Welch segment of the floor (2 s at 32 fps)
+FLOOR_BAND: tuple[float, float] = (0.75, 1.0)  # of the Nyquist frequency
 
 
-def noise_sd(position: np.ndarray) -> float:
-    """Position error (same units as ``position`` (T, N, 2)), from the ballistic
-    intercept of the mean squared displacement at one and two frames, pooled over fish
-    and axes; 0 when the estimate is negative. NaN samples are left out."""
+def noise_sd(position: np.ndarray, fps: float) -> float:
+    """White position error (units of ``position`` (T, N, 2)): the sd whose density
+    2 s^2 / fps is the median Welch density (FLOOR_SEGMENT samples, every unbroken
+    stretch of every fish and axis) over FLOOR_BAND of the Nyquist frequency; 0 when no
+    stretch is that long."""
     p = np.asarray(position, dtype=float)[..., :2]
-    d1 = p[1:] - p[:-1]
-    d2 = p[2:] - p[:-2]
-    msd1, msd2 = np.nanmean(d1**2), np.nanmean(d2**2)
-    return float(math.sqrt(max(0.0, (4.0 * msd1 - msd2) / 6.0)))
+    total, n = np.zeros(FLOOR_SEGMENT // 2), 0
+    for k in range(p.shape[1]):
+        starts, stops = tracks.finite_runs(np.isfinite(p[:, k]).all(axis=-1))
+        for a, b in zip(starts, stops):
+            for axis in (0, 1) if b - a >= FLOOR_SEGMENT else ():
+                freqs, psd, m = analysis.welch(p[a:b, k, axis], fps, FLOOR_SEGMENT)
+                total, n = total + psd, n + m
+    if not n:
+        return 0.0
+    nyquist = fps / 2.0
+    band = (freqs >= FLOOR_BAND[0] * nyquist) & (freqs <= FLOOR_BAND[1] * nyquist)
+    return float(math.sqrt(float(np.median(total[band] / n)) * fps / 2.0))
 
 
 def bridged(position: np.ndarray, tol: float = 1e-9) -> np.ndarray:
@@ -51,7 +66,7 @@ def observe(sim: np.ndarray, rec: np.ndarray, fps: float,
     (tiled over time and fish when ``sim`` is longer or has more fish), bridged as the
     loader does. Returns the observed positions and the noise sd added."""
     s = np.array(sim, dtype=float)[..., :2]
-    add = math.sqrt(max(0.0, noise_sd(rec) ** 2 - noise_sd(s) ** 2))
+    add = math.sqrt(max(0.0, noise_sd(rec, fps) ** 2 - noise_sd(s, fps) ** 2))
     s += rng.normal(0.0, add, s.shape)
     gaps = bridged(rec)
     t = np.arange(s.shape[0]) % gaps.shape[0]

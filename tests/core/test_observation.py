@@ -18,11 +18,11 @@ def _circles(n_frames: int = 2000, n_fish: int = 3) -> np.ndarray:
 
 def test_noise_sd_recovers_white_noise_on_smooth_motion():
     clean = _circles()
-    assert observation.noise_sd(clean) < 0.005  # the motion alone reads as (almost) none
+    assert observation.noise_sd(clean, FPS) < 0.005  # the motion alone reads as (almost) none
     rng = np.random.default_rng(0)
     for sd in (0.01, 0.03, 0.1):
         noisy = clean + rng.normal(0.0, sd, clean.shape)
-        assert observation.noise_sd(noisy) == pytest.approx(sd, rel=0.1)
+        assert observation.noise_sd(noisy, FPS) == pytest.approx(sd, rel=0.1)
 
 
 def test_bridged_finds_the_gaps_the_loader_filled():
@@ -46,7 +46,8 @@ def test_observe_matches_the_recordings_noise_and_gaps():
     seen, added = observation.observe(sim, rec, FPS, np.random.default_rng(3))
     assert added == pytest.approx(0.04, rel=0.15)
     ok = np.isfinite(seen[..., 0])
-    assert observation.noise_sd(seen) == pytest.approx(observation.noise_sd(rec), rel=0.1)
+    assert observation.noise_sd(seen, FPS) == pytest.approx(observation.noise_sd(rec, FPS),
+                                                               rel=0.1)
     # long gap: fish 1 and 3 (tiled), in both copies of the 1000 frames
     for k, t0 in ((1, 700), (3, 700), (1, 1700), (3, 1700)):
         assert not ok[t0:t0 + 100, k].any() and ok[t0 - 1, k] and ok[t0 + 100, k]

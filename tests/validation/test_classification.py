@@ -69,5 +69,8 @@ def test_compare_discriminate_writes_the_table(tmp_path, capsys):
         for kind in ("raw", "observed"):
             assert 0.0 <= r[kind]["balanced_accuracy"]["mean"] <= 1.0
             assert len(r[kind]["top_features"]) == discriminate.TOP
-    assert result["noise_sd_bl"] > 0.0 and result["rows"][0]["noise_sd_added_bl"] > 0.0
+    # the tracker's noise is read from the recording; the simulation gets at most that
+    # much (none where its own motion already fills the spectrum's floor)
+    assert result["noise_sd_bl"] > 0.0
+    assert 0.0 <= result["rows"][0]["noise_sd_added_bl"] <= result["noise_sd_bl"]
     assert result["span_s"] == pytest.approx([rec.duration_s / 2, rec.duration_s], abs=1e-3)
