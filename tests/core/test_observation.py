@@ -25,6 +25,18 @@ def test_noise_sd_recovers_white_noise_on_smooth_motion():
         assert observation.noise_sd(noisy, FPS) == pytest.approx(sd, rel=0.1)
 
 
+def test_noise_sd_does_not_read_fast_weaving_as_noise():
+    """A fish at 5 BL/s weaving 0.3 BL side to side at 3 Hz has no tracker noise: the
+    spectrum's floor says so (the mean squared displacement over one and two frames
+    would read 0.02 BL), and white noise added to it is still recovered."""
+    t = np.arange(2000) / FPS
+    weave = np.stack([5.0 * t, 0.3 * np.sin(2 * np.pi * 3.0 * t)], axis=-1)
+    clean = np.repeat(weave[:, None, :], 3, axis=1)
+    assert observation.noise_sd(clean, FPS) < 0.002
+    noisy = clean + np.random.default_rng(5).normal(0.0, 0.01, clean.shape)
+    assert observation.noise_sd(noisy, FPS) == pytest.approx(0.01, rel=0.1)
+
+
 def test_bridged_finds_the_gaps_the_loader_filled():
     rng = np.random.default_rng(1)
     pos = _circles(400, 2) + rng.normal(0.0, 0.02, (400, 2, 2))
