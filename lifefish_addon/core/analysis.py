@@ -421,7 +421,7 @@ def _runs(valid: np.ndarray, min_len: int) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[0::2], edges[1::2]) if b - a >= min_len]
 
 
-def burst_peaks(speed: np.ndarray) -> list[np.ndarray]:
+def burst_peaks(speed: np.ndarray) -> list[tuple[np.ndarray, int]]:
     """Per unbroken run of finite samples (of each fish of ``speed`` (T, N)): the sample
     indices of its bursts, the speed peaks with prominence >= BURST_PROMINENCE_STD x the
     speed's std, and the run's length."""
@@ -439,18 +439,23 @@ def burst_peaks(speed: np.ndarray) -> list[np.ndarray]:
 
 def burst_rate(speed: np.ndarray, fs: float) -> float:
     """Bursts (``burst_peaks``) per second: their count over the runs' total duration."""
-    if np.count_nonzero(np.isfinite(speed)) < 3:
-        return math.nan
-    runs = burst_peaks(speed)
-    samples = sum(n for _, n in runs)
-    return float(sum(p.size for p, _ in runs) * fs / samples) if samples else math.nan
+    return _burst_rate(burst_peaks(speed), fs)
 
 
 def burst_interval_cv(speed: np.ndarray) -> float:
     """Coefficient of variation of the time between successive bursts (``burst_peaks``)
     of one fish's run: about 1 for bursts at random (a Poisson process), 0 for a
     strict beat. NaN with fewer than BURST_INTERVALS_MIN intervals."""
-    gaps = np.concatenate([np.diff(p) for p, _ in burst_peaks(speed)] or [np.empty(0)])
+    return _burst_interval_cv(burst_peaks(speed))
+
+
+def _burst_rate(runs: list[tuple[np.ndarray, int]], fs: float) -> float:
+    samples = sum(n for _, n in runs)
+    return float(sum(p.size for p, _ in runs) * fs / samples) if samples else math.nan
+
+
+def _burst_interval_cv(runs: list[tuple[np.ndarray, int]]) -> float:
+    gaps = np.concatenate([np.diff(p) for p, _ in runs] or [np.empty(0)])
     if gaps.size < BURST_INTERVALS_MIN:
         return math.nan
     return float(gaps.std() / gaps.mean())
@@ -555,6 +560,7 @@ def topview_metrics(position: np.ndarray, fs: float,
     acc = kin["acceleration"]
     freqs, power = position_spectrum(pos, fs)
     turn = kin["turn_rate"]
+    bursts = burst_peaks(kin["speed"])  # one search for the rate and the spacing
     turned = bool(np.isfinite(turn).any())
     turn_median = float(np.nanmedian(turn)) if turned else math.nan
     turn_p10, turn_p90 = ((float(v) for v in np.nanpercentile(turn, [10, 90])) if turned
@@ -566,8 +572,8 @@ def topview_metrics(position: np.ndarray, fs: float,
         "accel_kurtosis": kurtosis(acc),
         "turn_rate_median": turn_median, "turn_rate_p10": turn_p10,
         "turn_rate_p90": turn_p90,
-        "burst_rate": burst_rate(kin["speed"], fs),
-        "burst_interval_cv": burst_interval_cv(kin["speed"]),
+        "burst_rate": _burst_rate(bursts, fs),
+        "burst_interval_cv": _burst_interval_cv(bursts),
         "rest_share": float(np.mean(sp < REST_BL_S)) if sp.size else math.nan,
         "spectrum_slope": loglog_slope(freqs, power, spectrum_band(fs)),
         "wall_share": wall_share(pos, arena) if arena is not None else math.nan,
