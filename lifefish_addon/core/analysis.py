@@ -480,15 +480,17 @@ def welch(x: np.ndarray, fs: float, nperseg: int = WELCH_SEGMENT) -> tuple[np.nd
     return np.fft.rfftfreq(nperseg, 1 / fs)[1:], p[:, 1:].sum(axis=0), starts.size
 
 
-def position_spectrum(position: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
-    """Mean Welch PSD of the x and y position over every unbroken 256-sample stretch."""
+def position_spectrum(position: np.ndarray, fs: float, nperseg: int = WELCH_SEGMENT
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Mean Welch PSD of the x and y position over every unbroken stretch of at least
+    ``nperseg`` samples (256 by default)."""
     pos = np.asarray(position, dtype=float)
-    total, n = np.zeros(WELCH_SEGMENT // 2), 0
-    freqs = np.fft.rfftfreq(WELCH_SEGMENT, 1 / fs)[1:]
+    total, n = np.zeros(nperseg // 2), 0
+    freqs = np.fft.rfftfreq(nperseg, 1 / fs)[1:]
     for k in range(pos.shape[1]):
-        for a, b in _runs(np.isfinite(pos[:, k, 0]), WELCH_SEGMENT):
+        for a, b in _runs(np.isfinite(pos[:, k, 0]), nperseg):
             for axis in (0, 1):
-                _, p, m = welch(pos[a:b, k, axis], fs)
+                _, p, m = welch(pos[a:b, k, axis], fs, nperseg)
                 total, n = total + p, n + m
     return freqs, (total / n if n else np.full(freqs.size, np.nan))
 

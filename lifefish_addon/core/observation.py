@@ -28,22 +28,15 @@ FLOOR_BAND: tuple[float, float] = (0.75, 1.0)  # of the Nyquist frequency
 
 def noise_sd(position: np.ndarray, fps: float) -> float:
     """White position error (units of ``position`` (T, N, 2)): the sd whose density
-    2 s^2 / fps is the median Welch density (FLOOR_SEGMENT samples, every unbroken
-    stretch of every fish and axis) over FLOOR_BAND of the Nyquist frequency; 0 when no
-    stretch is that long."""
-    p = np.asarray(position, dtype=float)[..., :2]
-    total, n = np.zeros(FLOOR_SEGMENT // 2), 0
-    for k in range(p.shape[1]):
-        starts, stops = tracks.finite_runs(np.isfinite(p[:, k]).all(axis=-1))
-        for a, b in zip(starts, stops):
-            for axis in (0, 1) if b - a >= FLOOR_SEGMENT else ():
-                freqs, psd, m = analysis.welch(p[a:b, k, axis], fps, FLOOR_SEGMENT)
-                total, n = total + psd, n + m
-    if not n:
+    2 s^2 / fps is the median of ``analysis.position_spectrum`` (FLOOR_SEGMENT-sample
+    Welch segments) over FLOOR_BAND of the Nyquist frequency; 0 when no stretch is that
+    long."""
+    freqs, psd = analysis.position_spectrum(position, fps, FLOOR_SEGMENT)
+    if not np.isfinite(psd).all():
         return 0.0
     nyquist = fps / 2.0
     band = (freqs >= FLOOR_BAND[0] * nyquist) & (freqs <= FLOOR_BAND[1] * nyquist)
-    return float(math.sqrt(float(np.median(total[band] / n)) * fps / 2.0))
+    return float(math.sqrt(float(np.median(psd[band])) * fps / 2.0))
 
 
 def bridged(position: np.ndarray, tol: float = 1e-9) -> np.ndarray:
