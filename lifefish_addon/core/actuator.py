@@ -5,7 +5,8 @@ Paper frame to body frame: its force components map as forward = z, up = y, righ
 The force direction is (theta, phi) about 90 degrees (eqs. 3-4): theta = 90 + posture
 bias + R(a_theta) + aim, phi = 90 + R(a_phi) + aim, each within 90 +- 89 degrees.
 
-Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``), a slow
+Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``), a
+pulse's turn comes first and settles in the coast (T2-T3, ``envelope``, ``straighten``), a slow
 fish out of the accelerate module rests (B1, ``rest``), the thrust and drag on the speed
 ramp between modules (``ramps.py``, R1-R2), a fish steers past the bodies ahead last
 (``collision.py``, C3-C5), and near the glass it swims toward it no faster than it can
@@ -131,17 +132,41 @@ class Actuator:
             self.bv_table[pulsing, 0] = self.bv_table[pulsing, 1]
         self.pulse_seen = np.full(n, -1, dtype=np.int64)
         self.pulse_elapsed = np.zeros(n)
+        pulsing = self.pulse_time > 0
+        coast = pulsing & (P.accelerate.coast_time > 0)  # R4: exponential coast
+        self.coast_on = bool(np.any(coast))
+        if self.coast_on:
+            self.table[coast, 0, ramps.DRAG_V] = 0.0
+            self.bv_table[coast, 0] = 0.0
+        self.coast_rate = np.where(coast, self.dt / np.where(coast, P.accelerate.coast_time,
+                                                              1.0), 0.0)
+        self.turn_lead = P.accelerate.turn_lead  # T2
+        self.lead_on = bool(np.any(pulsing & (self.turn_lead > 0)))
+        self.turn_time = np.where(self.turn_lead > 0, self.turn_lead, self.pulse_time)
+        settle = P.accelerate.turn_settle  # T3: per-step decay rate dt / tau
+        self.settle_on = bool(np.any(pulsing & (settle > 0)))
+        self.settle_rate = np.where(pulsing & (settle > 0),
+                                    self.dt / np.where(settle > 0, settle, 1.0), 0.0)
+        self.env_turn = np.ones(n)
 
     def envelope(self, s: School) -> np.ndarray:
-        """R3 each step: the pulse envelope (n,) at the step's middle; each accelerate
-        decision restarts the clock (the pulse fades out even if the module changes)."""
+        """R3 each step: the thrust pulse's envelope (n,) at the step's middle; each
+        accelerate decision restarts the clock (the pulse fades out even if the module
+        changes). With a turn lead (T2) the torque's envelope ``env_turn`` spans the
+        lead and the thrust's starts after it; without one they are the same."""
         new = (s.decision_count != self.pulse_seen) & s.acc
         self.pulse_elapsed[new] = 0.0
         copyto(self.pulse_seen, s.decision_count)
-        env = ramps.pulse_envelope(self.pulse_elapsed + 0.5 * self.dt, self.pulse_time,
-                                   self.ramp_time)
+        mid = self.pulse_elapsed + 0.5 * self.dt
         self.pulse_elapsed += self.dt
-        return env
+        if not self.lead_on:
+            env = ramps.pulse_envelope(mid, self.pulse_time, self.ramp_time)
+            self.env_turn = env
+            return env
+        self.env_turn = ramps.pulse_envelope(mid, self.turn_time, self.ramp_time)
+        late = mid - self.turn_lead
+        env = ramps.pulse_envelope(late, self.pulse_time, self.ramp_time)
+        return env * (late >= 0.0)
 
     def set_module(self, s: School) -> None:
         """The gains and drag factors of each fish's current module (torque and D_w at
@@ -282,7 +307,7 @@ class Actuator:
         pulse)."""
         cos(self.OFF, out=self.trig)  # cos theta, cos phi
         sin(self.OFF, out=self.sines)  # sin theta, sin phi
-        f_env = f_now * env
+        f_env = f_now * self.env_turn  # the torque's envelope (T2: the lead's)
         self.dw_pitch[:] = self.cos_theta * f_env * self.g_pitch  # eqs. 6, 9, 11
         sin_theta_f = self.sin_theta * f_env
         self.dw_yaw[:] = sin_theta_f * self.cos_phi * self.g_yaw  # eqs. 5, 9, 11
@@ -290,6 +315,15 @@ class Actuator:
         self.d_speed[:] = self.sin_theta * f_now * self.sin_phi * g_speed  # eqs. 7, 8, 10
         s.speed += self.d_speed
         s.w += self.d_w
+        if self.settle_on:
+            self.straighten(s)
+
+    def straighten(self, s: School) -> None:
+        """T3, turn settle: an accelerate fish whose torque has faded (weight 1 - e of
+        the torque's envelope) loses turn rate as w <- w exp(-(1 - e) dt / tau), so a
+        pulse's turn ends in the coast instead of holding (no drag in eqs. 9-11)."""
+        coast = (1.0 - self.env_turn) * s.acc
+        s.w *= np.exp(-self.settle_rate * coast)
 
     def settle(self) -> None:
         """T1: no step's torque carries a turn rate past the rate at which the aim
@@ -333,6 +367,8 @@ class Actuator:
         subtract(one2, sq_vw, out=sq_vw)
         s.speed *= self.sq_v
         s.w *= self.sq_w
+        if self.coast_on:  # R4: u <- u exp(-dt / tau) in a pulsing accelerate module
+            s.speed *= np.exp(-self.coast_rate * s.acc)
 
     def near_glass(self, s: School) -> bool:
         """Whether any fish is close enough to a pane for the glass brake to bind (within

@@ -101,6 +101,21 @@ class Accelerate(_Group):
                           "ramp time, at most the pulse, and keeps its impulse F x pulse). "
                           "Keep the pulse and its fade within the decision interval (0 = "
                           "the whole interval, as the paper)")
+    coast_time: float = p(0.0, 0.0, 10.0, "s", "Coast Time",
+                          "With a thrust pulse: the accelerate module's speed decays "
+                          "exponentially with this time constant (u <- u exp(-dt / tau)) "
+                          "instead of under the glide's drag, whose u^2 law and explicit "
+                          "step (eq. 13) cut a tall burst short (R4; 0 = the glide's drag)")
+    turn_lead: float = p(0.0, 0.0, 1.0, "s", "Turn First",
+                         "With a thrust pulse: the torque of eq. 9 acts alone for this "
+                         "long at each accelerate decision, then the thrust pulse follows "
+                         "(a zebrafish turns, then pushes; T2). Keep lead, pulse and fade "
+                         "within the decision interval (0 = turn and thrust together)")
+    turn_settle: float = p(0.0, 0.0, 2.0, "s", "Turn Settle",
+                           "With a thrust pulse: once the torque has faded, the turn rate "
+                           "decays with this time constant, so the fish straightens and "
+                           "coasts on its new heading (T3; 0 = the turn rate holds, as "
+                           "the paper's accelerate module has no drag)")
 
 
 @dataclass(frozen=True)

@@ -235,3 +235,69 @@ def test_a_larger_body_radius_turns_less_sharply():
         pos = res.position[:, :, :2] / fp.fin.body_length
         return analysis.topview_metrics(pos, 30.0, None)["turn_rate_p90"]
     assert p90(0.2) < 0.6 * p90(0.05)
+
+
+def _envelopes(steps, **accelerate):
+    """(thrust, torque) envelopes of one accelerate decision, step by step (R3, T2)."""
+    act, s, _ = _acting(ACCELERATE, n=1, accelerate=accelerate)
+    s.decision_count[:] = 1
+    out = []
+    for _ in range(steps):
+        env = act.envelope(s)
+        out.append((float(env[0]), float(act.env_turn[0])))
+    return np.array(out)
+
+
+def test_t2_the_turn_comes_first_then_the_thrust():
+    """Turn first (T2), no ramp: the torque acts alone for the lead, then the thrust
+    pulse follows; without a lead both share the pulse's envelope (R3 as before)."""
+    lead, pulse = 6 * DT, 4 * DT
+    e = _envelopes(14, pulse_time=pulse, turn_lead=lead)
+    np.testing.assert_array_equal(e[:, 1], [1.0] * 6 + [0.0] * 8)  # the torque
+    np.testing.assert_array_equal(e[:, 0], [0.0] * 6 + [1.0] * 4 + [0.0] * 4)  # thrust
+    together = _envelopes(14, pulse_time=pulse)
+    np.testing.assert_array_equal(together[:, 0], together[:, 1])
+    np.testing.assert_array_equal(together[:, 0], [1.0] * 4 + [0.0] * 10)
+
+
+def test_t2_a_turn_before_the_push_heads_the_burst_the_new_way():
+    """A fish that turns first bends its heading before its speed rises (the order the
+    tracked zebrafish show, docs/REAL_FISH.md); without the lead both start together."""
+    rows = [[1.0, 0.0, 0.0, 0.0]] * 4
+    fp = (load_preset("p4").replace("individual", variety=0.0)
+          .replace("selection", decision_interval=0.5, free_matrix=rows, target_matrix=rows)
+          .replace("accelerate", a_theta=0.0, a_phi=60.0, pulse_time=0.1, force=0.002)
+          .replace("actuator", ramp_time=0.0, turn_jitter=0.0)
+          .replace("habitat", wall_distance=0.0, wall_brake=0.0, depth_width=0.0))
+
+    def onsets(f):
+        res = run(f, n=6, seconds=2.0, fps=60.0)
+        turn = np.abs(np.diff(np.unwrap(res.yaw, axis=0), axis=0))[30:58]  # 0.5-0.97 s
+        rise = np.diff(res.speed[30:59], axis=0) > 1e-9
+        return turn.argmax(axis=0), rise.argmax(axis=0)
+    turn, rise = onsets(fp.replace("accelerate", turn_lead=0.1))
+    assert np.all(turn < rise)
+    assert np.all(rise >= 5)  # the thrust waits for the 0.1 s lead (6 steps)
+    _, rise0 = onsets(fp)
+    assert np.all(rise0 <= 1)
+
+
+def test_t3_a_pulse_turn_settles_in_the_coast():
+    """Turn settle (T3): once the torque has faded, an accelerate fish's turn rate
+    decays as exp(-dt / tau) per step; during the torque, and with tau = 0, it holds."""
+    tau = 0.2
+    act, s, _ = _acting(ACCELERATE, n=1, accelerate={"pulse_time": 0.1,
+                                                        "turn_settle": tau})
+    assert act.settle_on
+    s.w[:] = 2.0
+    act.env_turn = np.ones(1)
+    act.straighten(s)
+    np.testing.assert_array_equal(s.w, 2.0)  # the torque still acts
+    act.env_turn = np.zeros(1)
+    for k in range(1, 4):
+        act.straighten(s)
+        np.testing.assert_allclose(s.w, 2.0 * math.exp(-k * DT / tau), rtol=1e-12)
+    act, _, _ = _acting(ACCELERATE, n=1, accelerate={"pulse_time": 0.1})
+    assert not act.settle_on
+    act, _, _ = _acting(ACCELERATE, n=1, accelerate={"turn_settle": tau})
+    assert not act.settle_on  # without a pulse there is no coast to settle in

@@ -1,5 +1,7 @@
 """Thrust and drag ramps (R1-R2): exact switch at 0, linear blend, brakes of 0.1 s+."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -109,3 +111,38 @@ def test_pulse_pushes_only_at_the_start_of_each_accelerate_interval():
         if k:
             assert u[end] - u[30 * (k - 1) + 29] == pytest.approx(gain, rel=1e-6)
         assert u[start + 3] > u[start]
+
+
+def test_r4_the_coast_decays_exponentially_and_lets_a_burst_peak():
+    """Coast time (R4): between pulses the speed falls by exp(-dt / tau) each step,
+    whatever the glide's area; under the glide's drag the explicit step of eq. 13 caps
+    the speed after a step at (2/3) / sqrt(3 D' dt) (D' = C_D rho S / 2), so doubling the
+    force barely raises the peak, while with a coast time the peak gains the impulse."""
+    from lifefish_addon.core.params import load_preset
+    from lifefish_addon.core.simulate import SimConfig, Tank, simulate
+
+    rows = [[1.0, 0.0, 0.0, 0.0]] * 4
+    fp = (load_preset("p4").replace("individual", variety=0.0)
+          .replace("selection", decision_interval=0.5, free_matrix=rows,
+                   target_matrix=rows)
+          .replace("accelerate", a_theta=0.0, a_phi=0.0, pulse_time=0.05, force=0.05)
+          .replace("glide", area_v=0.5)
+          .replace("actuator", max_speed=2.0, ramp_time=0.0)
+          .replace("habitat", wall_distance=0.0, wall_brake=0.0, depth_width=0.0))
+    tau = 0.25
+    coast = fp.replace("accelerate", coast_time=tau)
+    fish = [fp, fp.replace("accelerate", force=0.1), coast,
+            coast.replace("accelerate", force=0.1), coast.replace("glide", area_v=5.0)]
+    cfg = SimConfig(tank=Tank(np.eye(4), np.full(3, 500.0)), fps=60, n_frames=60, seed=1)
+    res = simulate(fish, cfg, initial_yaw=np.zeros(5), initial_pitch=np.zeros(5))
+    u = res.speed
+    ratio = u[40:59, 2:] / u[39:58, 2:]  # the coast after the second pulse, at either
+    np.testing.assert_allclose(ratio, math.exp(-DT / tau), rtol=1e-9)  # area
+    drag = fp.glide.c_d * fp.glide.rho * fp.glide.area_v / 2.0
+    cap = (2.0 / 3.0) / math.sqrt(3.0 * drag * DT)
+    peak = u[30:40].max(axis=0)  # the second pulse: 0.5-0.65 s
+    assert peak[0] <= cap + 1e-12 and peak[1] <= cap + 1e-12
+    assert peak[1] < 1.1 * peak[0]
+    impulse = 0.05 * fp.accelerate.pulse_time / fp.accelerate.mass
+    assert peak[3] - peak[2] == pytest.approx(impulse, rel=0.1)
+    assert peak[2] > 2.0 * cap
