@@ -389,24 +389,52 @@ def peak_prominences(x: np.ndarray, peaks: np.ndarray) -> np.ndarray:
     """Prominence of each peak: its height above the higher of its two bases.
 
     A base is the lowest point between the peak and the nearest higher sample on that
-    side (or the end of ``x``), as in scipy.signal.peak_prominences.
+    side (or the end of ``x``), as in scipy.signal.peak_prominences. The nearest higher
+    samples come from one pass of a stack each way, the lowest points from a table of
+    running minima over spans of 2^k (time and memory O(T log T), not O(peaks T)).
     """
     x = np.asarray(x, dtype=float)
     peaks = np.asarray(peaks, dtype=np.int64)
     if peaks.size == 0:
         return np.empty(0)
-    idx = np.arange(x.size)
-    h = x[peaks][:, None]
-    higher = x[None, :] > h
-    left_stop = np.where(higher & (idx[None, :] < peaks[:, None]), idx[None, :], -1).max(1)
-    right_stop = np.where(higher & (idx[None, :] > peaks[:, None]), idx[None, :],
-                          x.size).min(1)
-    inf = np.inf
-    left = np.where((idx[None, :] > left_stop[:, None]) & (idx[None, :] <= peaks[:, None]),
-                    x[None, :], inf).min(1)
-    right = np.where((idx[None, :] < right_stop[:, None]) & (idx[None, :] >= peaks[:, None]),
-                     x[None, :], inf).min(1)
-    return x[peaks] - np.maximum(left, right)
+    left_stop, right_stop = _nearest_higher(x)
+    lo = left_stop[peaks] + 1  # the base spans (stop, peak] and [peak, stop)
+    hi = right_stop[peaks] - 1
+    return x[peaks] - np.maximum(_span_min(x, lo, peaks), _span_min(x, peaks, hi))
+
+
+def _nearest_higher(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each sample, the index of the nearest strictly higher sample to its left
+    (-1 if none) and to its right (len(x) if none)."""
+    return _left_higher(x), x.size - 1 - _left_higher(x[::-1])[::-1]
+
+
+def _left_higher(x: np.ndarray) -> np.ndarray:
+    """The index of the nearest strictly higher sample to the left of each, else -1."""
+    values = x.tolist()
+    out = np.empty(len(values), dtype=np.int64)
+    stack: list[int] = []
+    for i, v in enumerate(values):
+        while stack and values[stack[-1]] <= v:
+            stack.pop()
+        out[i] = stack[-1] if stack else -1
+        stack.append(i)
+    return out
+
+
+def _span_min(x: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """min(x[lo[i]:hi[i] + 1]) for each i (lo <= hi), from a sparse table of minima."""
+    table = [x]
+    while 2 ** len(table) <= x.size:
+        last, half = table[-1], 2 ** (len(table) - 1)
+        table.append(np.minimum(last[:-half], last[half:]))
+    k = np.floor(np.log2(hi - lo + 1)).astype(np.int64)
+    out = np.empty(lo.size)
+    for level in np.unique(k):
+        at = k == level
+        row = table[level]
+        out[at] = np.minimum(row[lo[at]], row[hi[at] - 2 ** level + 1])
+    return out
 
 
 def local_maxima(x: np.ndarray) -> np.ndarray:
