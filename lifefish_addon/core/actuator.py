@@ -143,6 +143,10 @@ class Actuator:
         self.turn_lead = P.accelerate.turn_lead  # T2
         self.lead_on = bool(np.any(pulsing & (self.turn_lead > 0)))
         self.turn_time = np.where(self.turn_lead > 0, self.turn_lead, self.pulse_time)
+        lead = self.turn_lead > 0  # T2: the lead's own force, where one is set
+        self.turn_scale = np.where(lead & (P.accelerate.turn_force > 0),
+                                   P.accelerate.turn_force / np.maximum(self.force, 1e-300),
+                                   1.0)
         settle = P.accelerate.turn_settle  # T3: per-step decay rate dt / tau
         self.settle_on = bool(np.any(pulsing & (settle > 0)))
         self.settle_rate = np.where(pulsing & (settle > 0),
@@ -307,7 +311,9 @@ class Actuator:
         pulse)."""
         cos(self.OFF, out=self.trig)  # cos theta, cos phi
         sin(self.OFF, out=self.sines)  # sin theta, sin phi
-        f_env = f_now * self.env_turn  # the torque's envelope (T2: the lead's)
+        f_env = f_now * self.env_turn  # the torque's envelope (T2: the lead's, and
+        if self.lead_on:  # the lead's own force)
+            f_env = f_env * self.turn_scale
         self.dw_pitch[:] = self.cos_theta * f_env * self.g_pitch  # eqs. 6, 9, 11
         sin_theta_f = self.sin_theta * f_env
         self.dw_yaw[:] = sin_theta_f * self.cos_phi * self.g_yaw  # eqs. 5, 9, 11

@@ -111,6 +111,11 @@ class Accelerate(_Group):
                          "long at each accelerate decision, then the thrust pulse follows "
                          "(a zebrafish turns, then pushes; T2). Keep lead, pulse and fade "
                          "within the decision interval (0 = turn and thrust together)")
+    turn_force: float = p(0.0, 0.0, 10.0, "N", "Turn Force",
+                          "With a turn lead: the force whose torque turns the fish during "
+                          "the lead (eqs. 5-6, 9), apart from the push's, so a fish can "
+                          "push hard and still turn gently (T2; 0 = the force, scaled by "
+                          "the individual variety like it)")
     turn_settle: float = p(0.0, 0.0, 2.0, "s", "Turn Settle",
                            "With a thrust pulse: once the torque has faded, the turn rate "
                            "decays with this time constant, so the fish straightens and "

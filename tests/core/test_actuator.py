@@ -301,3 +301,19 @@ def test_t3_a_pulse_turn_settles_in_the_coast():
     assert not act.settle_on
     act, _, _ = _acting(ACCELERATE, n=1, accelerate={"turn_settle": tau})
     assert not act.settle_on  # without a pulse there is no coast to settle in
+
+
+def test_t2_the_lead_turns_with_its_own_force():
+    """A turn force (T2) sets the lead's torque apart from the push: the first step's
+    change of turn rate scales by turn force / force; 0 keeps the force's."""
+    def first_turn(**accelerate):
+        act, s, fp = _acting(ACCELERATE, n=1, accelerate={"pulse_time": 0.1,
+                                                            "turn_lead": 0.1, **accelerate})
+        s.decision_count[:] = 1
+        s.r_phi[:] = 0.3  # a drawn R(a_phi): a turn
+        act.thrust(s)
+        return float(s.w_yaw[0]), fp.accelerate.force
+    base, force = first_turn()
+    assert base != 0.0
+    own, _ = first_turn(turn_force=0.25 * force)
+    assert own == pytest.approx(0.25 * base, rel=1e-12)
