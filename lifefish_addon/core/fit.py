@@ -59,6 +59,8 @@ MIN_PULSE_S = 1.0 / 30.0  # shortest thrust pulse: half a tail beat of a 15 Hz b
 # and two steps of the default 60 Hz simulation, so that the step resolves it
 PATIENCE = 3  # rounds since the best, at least LOST worse than it, before going back
 LOST = 2.0  # two more statistics out of tolerance than the best round
+STALL = 25  # rounds without a new best after which the fit stops (it has converged,
+# or the model cannot get closer: a round costs one simulation of SIM_S seconds)
 MIN_JITTER = 0.02  # rad/s: the smallest refined jitter (below it the model's own
 # turns set the 10th percentile, and the rounds go to the other statistics)
 JITTER_P10 = 0.12566  # 10th percentile of |z|, z standard normal (the jitter's start)
@@ -574,26 +576,27 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
     moves one statistic often moves another, which a later step restores. After
     PATIENCE rounds since the best that are at least LOST worse than it (the fit has
     wandered off), it goes back to the best and takes half steps from there (``DAMPING``
-    halved each time). ``progress(fraction, text)`` is called after each simulation;
-    returning False stops early (the best preset so far is returned). Same seed, same
-    preset.
+    halved each time); STALL rounds without a new best end it. ``progress(fraction,
+    text)`` is called after each simulation; returning False stops early (the best
+    preset so far is returned). Same seed, same preset.
     """
     sample = sample_windows(rec)
     target = analysis.topview_metrics(sample.position, sample.fps, sample.arena)
     params = direct_estimate(rec, base, name, seed)
     history: list[tuple[FishParams, dict]] = []
     best: tuple[float, FishParams, dict] | None = None
-    lost, damping, measured = 0, DAMPING, []
+    lost, damping, measured, best_round = 0, DAMPING, [], 0
     for i in range(rounds + 1):
         stats = simulated_stats(params, rec, seed)
         history.append((params, stats))
         measured.append(stats)
         s = score(stats, target)
         if best is None or s < best[0]:
-            best, lost = (s, params, stats), 0
+            best, lost, best_round = (s, params, stats), 0, i
         elif s >= best[0] + LOST:
             lost += 1
-        done = all(not mismatch(k, stats[k], target[k]) > 0.5 for k in STATS)
+        done = (all(not mismatch(k, stats[k], target[k]) > 0.5 for k in STATS)
+                or i - best_round >= STALL)
         stop = progress is not None and progress((i + 1) / (rounds + 1),
                                                  f"round {i}: score {s:.2f}") is False
         if done or stop or i == rounds:
