@@ -211,6 +211,28 @@ def test_each_round_simulates_the_same_however_long_the_recording(monkeypatch):
                     (fit.MAX_SIM_FISH, frames)]
 
 
+def test_a_fit_that_finds_no_better_round_stops_after_stall_rounds(monkeypatch):
+    """Rounds whose statistics never beat the first end the fit STALL rounds after it
+    (the model cannot get closer), not after all ROUNDS; a new best restarts the count."""
+    rec = walk_recording(20, 1)
+    target = analysis.topview_metrics(rec.position, rec.fps, rec.arena)
+    far = {k: 3.0 * v if v else 1.0 for k, v in target.items()} | {"contained_share": 0.0}
+    calls = []
+
+    def stats(params, rec, seed, **kw):
+        calls.append(1)
+        better = len(calls) == 10  # round 9 beats round 0 by one statistic
+        out = dict(far)
+        if better:
+            out["speed_median"] = target["speed_median"]
+        return out
+
+    monkeypatch.setattr(fit, "simulated_stats", stats)
+    result = fit.fit(rec, load_preset("zebrafish"), rounds=200)
+    assert len(result.rounds) == 10 + fit.STALL
+    assert result.after["speed_median"] == target["speed_median"]
+
+
 def _read_until(proc, stream, marker: bytes, timeout: float) -> bytes:
     """What the process wrote on ``stream`` until ``marker`` (or the timeout)."""
     os.set_blocking(stream.fileno(), False)
