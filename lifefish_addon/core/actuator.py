@@ -67,6 +67,7 @@ class Actuator:
         self.round, self.radius = tank.round, tank.radius
         self.posture_bias = P.posture.posture_bias  # deg per deg: the same factor in radians
         self.force, self.boost = P.accelerate.force, P.startle.boost - 1.0
+        self.force_var = bool(np.any(P.accelerate.force_cv > 0))  # B3
         self.max_speed, self.speed_boost = P.actuator.max_speed, P.startle.speed_boost - 1.0
         self.max_w = maximum(P.actuator.max_angular_speed, 1e-300)
         inertia = P.accelerate.mass * P.accelerate.body_radius ** 2
@@ -286,6 +287,8 @@ class Actuator:
         self.direction(s)
         OFF, t2, dw_yaw, dw_pitch = self.OFF, self.t2, self.dw_yaw, self.dw_pitch
         f_now = self.force * (1.0 + self.boost * s.fear) if self.startle_on else self.force
+        if self.force_var:  # B3: this decision's |F|
+            f_now = f_now * s.f_scale
         if env is not None:
             self.pulsed(s, f_now, env)
             return

@@ -101,6 +101,10 @@ class Accelerate(_Group):
                           "ramp time, at most the pulse, and keeps its impulse F x pulse). "
                           "Keep the pulse and its fade within the decision interval (0 = "
                           "the whole interval, as the paper)")
+    force_cv: float = p(0.0, 0.0, 2.0, "", "Burst Variety",
+                        "Each accelerate decision draws its force |F| log-normal, mean "
+                        "the force and this coefficient of variation, so bursts differ "
+                        "in strength as well as direction (B3; 0 = every burst the force)")
     coast_time: float = p(0.0, 0.0, 10.0, "s", "Coast Time",
                           "With a thrust pulse: the accelerate module's speed decays "
                           "exponentially with this time constant (u <- u exp(-dt / tau)) "

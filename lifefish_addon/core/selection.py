@@ -7,6 +7,10 @@ draws R(a_theta) and R(a_phi), held until the next selection.
 B2, the rhythm: with a rhythm variety c > 0 the time to the next decision is
 T exp(sigma z - sigma^2 / 2), sigma^2 = ln(1 + c^2), z a standard normal of the fish's
 decision stream: log-normal with mean T (the decision interval) and CV c.
+
+B3, the burst variety: with a variety c > 0 each decision also draws its force's
+magnitude |F| = F exp(sigma z - sigma^2 / 2), sigma^2 = ln(1 + c^2), log-normal with mean
+F and CV c, held (``School.f_scale``) until the next decision.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from .state import ACCELERATE, MODULE_ROW, School
 from .traits import Traits
 
 _RHYTHM_SLOTS = (18, 19)  # the rhythm's two uniforms per decision (Box-Muller)
+_FORCE_SLOTS = (20, 21)  # the burst variety's (B3)
 
 
 class Selection:
@@ -31,6 +36,8 @@ class Selection:
         self.interval_steps = np.maximum(1, np.round(self.mean_steps)).astype(np.int64)
         self.sigma = np.sqrt(np.log1p(P.selection.interval_cv ** 2))  # B2
         self.rhythm = bool(np.any(self.sigma > 0))
+        self.f_sigma = np.sqrt(np.log1p(P.accelerate.force_cv ** 2))  # B3
+        self.force_var = bool(np.any(self.f_sigma > 0))
         # Every decision's three draws (module, R(a_theta), R(a_phi)), made up front: a
         # draw depends only on the fish and its decision count, never on when it is taken.
         self.n_draws = int(total_steps // self.interval_steps.min()) + 2
@@ -72,6 +79,10 @@ class Selection:
         s.burst[idx] = False
         s.r_theta[idx] = self.a_theta[idx] * s_theta  # stage 2: R(a_theta), R(a_phi)
         s.r_phi[idx] = self.a_phi[idx] * s_phi
+        if self.force_var:  # B3: |F| / F log-normal, mean 1 and CV c
+            sig = self.f_sigma[idx]
+            z = rng.normal(self.keys[idx], cd, _FORCE_SLOTS)
+            s.f_scale[idx] = np.exp(sig * z - 0.5 * sig * sig)
         s.next_decision[idx] += self._interval(idx, cd)
         s.decision_count[idx] += 1
         s.next_due = int(s.next_decision.min())

@@ -34,7 +34,7 @@ class School:
         "fwd_x", "fwd_y", "fwd_z",
         "cos_a", "sin_a", "cos_yaw", "cos_pitch", "sin_yaw", "sin_pitch", "local",
         "module", "mode", "acc", "any_acc", "decision_count", "next_decision", "next_due",
-        "burst", "r_theta", "r_phi", "wall_until", "wall_dir", "food_until", "food_idx",
+        "burst", "r_theta", "r_phi", "f_scale", "wall_until", "wall_dir", "food_until", "food_idx",
         "chasing", "target_dir", "bias", "alive", "eaten_time", "eaten_by", "contained",
         "separated", "collided", "avoid_dir", "avoid_w", "counts")
 
@@ -63,6 +63,7 @@ class School:
         self.next_due = 0  # the earliest next_decision, a Python int
         self.burst = np.zeros(n, dtype=bool)  # a startle forces the next choice
         self.r_theta, self.r_phi = np.zeros(n), np.zeros(n)  # R(a_theta), R(a_phi)
+        self.f_scale = np.ones(n)  # B3: this decision's |F| / F
         self.wall_until, self.wall_dir = np.full(n, -np.inf), np.zeros((3, n))
         self.food_until, self.food_idx = np.full(n, -np.inf), np.zeros(n, dtype=np.int64)
         self.chasing = np.zeros(n, dtype=bool)  # aiming at a food item (not fleeing)

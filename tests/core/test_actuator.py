@@ -317,3 +317,15 @@ def test_t2_the_lead_turns_with_its_own_force():
     assert base != 0.0
     own, _ = first_turn(turn_force=0.25 * force)
     assert own == pytest.approx(0.25 * base, rel=1e-12)
+
+
+def test_b3_each_decisions_force_scales_the_thrust():
+    """The burst variety's draw (B3, ``School.f_scale``) multiplies the force of eqs.
+    5-7: the first step's speed gain scales with it; off, the scale is not read."""
+    def gain(scale, cv):
+        act, s, _ = _acting(ACCELERATE, n=1, accelerate={"force_cv": cv})
+        s.f_scale[:] = scale
+        act.thrust(s)
+        return float(s.speed[0])
+    assert gain(1.7, 0.5) == pytest.approx(1.7 * gain(1.0, 0.5), rel=1e-12)
+    assert gain(1.7, 0.0) == gain(1.0, 0.0)

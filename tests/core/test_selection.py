@@ -126,3 +126,28 @@ def test_the_rhythm_draws_intervals_of_the_stated_mean_and_variety():
         assert abs(x.std() / x.mean() / cv - 1.0) < 0.05, (cv, x.std() / x.mean())
         assert np.all(x >= 1 / 60 - 1e-12)
         assert np.unique(x).size > 20  # the fish do not share one beat
+
+
+def test_the_burst_variety_draws_each_decisions_force_of_the_stated_mean_and_cv():
+    """B3: without a burst variety every decision's force is the force (scale exactly
+    1); with one the scales have mean 1 and that CV (within 5%, over 12000 decisions),
+    one per decision, and each fish draws its own."""
+    n, steps = 2000, 200
+    for cv in (0.0, 0.5):
+        fish = [load_preset("p4").replace("selection", decision_interval=0.5)
+                .replace("accelerate", force_cv=cv)] * n
+        keys = rng.fish_keys(3, np.arange(n))
+        sel, s = Selection(per_fish(fish, keys), keys, 1 / 60, steps), School(n, 0)
+        drawn = []
+        for step in range(steps):
+            if np.any(s.next_decision == step):
+                sel.decide(s, step)
+                drawn.append(s.f_scale.copy())
+        x = np.concatenate(drawn)
+        assert x.size >= 12000
+        if cv == 0.0:
+            np.testing.assert_array_equal(x, 1.0)
+            continue
+        assert abs(x.mean() - 1.0) < 0.05 and abs(x.std() / cv - 1.0) < 0.05
+        assert np.unique(drawn[0]).size == n  # one draw per fish
+        assert not np.array_equal(drawn[0], drawn[1])  # a new draw each decision
