@@ -5,12 +5,13 @@ Paper frame to body frame: its force components map as forward = z, up = y, righ
 The force direction is (theta, phi) about 90 degrees (eqs. 3-4): theta = 90 + posture
 bias + R(a_theta) + aim, phi = 90 + R(a_phi) + aim, each within 90 +- 89 degrees.
 
-Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``), a
-pulse's turn comes first and settles in the coast (T2-T3, ``envelope``, ``straighten``), a slow
-fish out of the accelerate module rests (B1, ``rest``), the thrust and drag on the speed
-ramp between modules (``ramps.py``, R1-R2), a fish steers past the bodies ahead last
-(``collision.py``, C3-C5), and near the glass it swims toward it no faster than it can
-stop (``habitat.py``, H4).
+Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``); a
+pulse's turn comes first and settles in the coast (T2-T3, ``envelope``, ``straighten``),
+its coast decays exponentially (R4, ``drag``) and its force varies from burst to burst
+(B3, ``thrust``); a slow fish out of the accelerate module rests (B1, ``rest``), the
+thrust and drag on the speed ramp between modules (``ramps.py``, R1-R2), a fish steers
+past the bodies ahead last (``collision.py``, C3-C5), and near the glass it swims
+toward it no faster than it can stop (``habitat.py``, H4).
 
 Equation codes (R, T, B, C, H): docs/MODEL.md#equation-codes.
 """
@@ -133,6 +134,11 @@ class Actuator:
             self.bv_table[pulsing, 0] = self.bv_table[pulsing, 1]
         self.pulse_seen = np.full(n, -1, dtype=np.int64)
         self.pulse_elapsed = np.zeros(n)
+        self._burst_shape(P, n)
+
+    def _burst_shape(self, P: Traits, n: int) -> None:
+        """R4, T2, T3 for pulsing fish: the exponential coast's per-step rate, the turn
+        lead's span and force share, the turn settle's per-step rate (each 0 where off)."""
         pulsing = self.pulse_time > 0
         coast = pulsing & (P.accelerate.coast_time > 0)  # R4: exponential coast
         self.coast_on = bool(np.any(coast))
