@@ -51,12 +51,15 @@ venv() {  # venv DIR "DIST-INFO-GLOBS" PIP-ARGS...
 
 # The core runs numpy 2, every bpy line numpy 1 (4.2-4.4 are built against it though their
 # wheels do not pin it); both are pinned so a new numpy release cannot change a run.
+# scikit-learn too: the blind test's classifier (its trees and folds) is what the
+# validation tests judge, and its halves sit 0.03 under their bound on the 15 fish.
 NUMPY_CORE=2.4.6
 NUMPY_BPY=1.26.4
+SKLEARN=1.9.1
 
 echo "== core (numpy, no bpy)"
-venv "$VENVS/.venv-core" "numpy-$NUMPY_CORE pytest-* hypothesis-* matplotlib-* ruff-* scikit_learn-*" \
-  "numpy==$NUMPY_CORE" pytest hypothesis matplotlib ruff scikit-learn
+venv "$VENVS/.venv-core" "numpy-$NUMPY_CORE pytest-* hypothesis-* matplotlib-* ruff-* scikit_learn-$SKLEARN" \
+  "numpy==$NUMPY_CORE" pytest hypothesis matplotlib ruff "scikit-learn==$SKLEARN"
 "$VENVS/.venv-core/bin/ruff" check .
 core() {
   LIFEFISH_REQUIRE_EXTRAS="matplotlib scikit-learn recordings" \
