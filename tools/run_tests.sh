@@ -51,8 +51,8 @@ venv() {  # venv DIR "DIST-INFO-GLOBS" PIP-ARGS...
 
 # The core runs numpy 2, every bpy line numpy 1 (4.2-4.4 are built against it though their
 # wheels do not pin it); both are pinned so a new numpy release cannot change a run.
-# scikit-learn too: the blind test's classifier (its trees and folds) is what the
-# validation tests judge, and its halves sit 0.03 under their bound on the 15 fish.
+# scikit-learn too: the blind test's grouped folds are drawn by its version (the 15
+# fish's halves read 0.619 with 1.8-1.9, 0.664 with 1.7.2, against a bound of 0.65).
 NUMPY_CORE=2.4.6
 NUMPY_BPY=1.26.4
 SKLEARN=1.9.1
