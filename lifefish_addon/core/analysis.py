@@ -348,6 +348,8 @@ WALL_BL: float = 1.0
 BURST_PROMINENCE_STD: float = 0.5
 BURST_INTERVALS_MIN: int = 10
 REST_BL_S = 0.1  # slower than this (BL/s) a fish is at rest (rest_share)
+BURST_LOOK_S = 0.3  # the burst's shape: how far before a peak its turn is sought
+BURST_COAST_S = 0.12  # and how long after it the coast and the settled turn are read
 
 
 def central_difference(x: np.ndarray, fs: float) -> np.ndarray:
@@ -477,6 +479,46 @@ def burst_interval_cv(speed: np.ndarray) -> float:
     return _burst_interval_cv(burst_peaks(speed))
 
 
+def burst_shape(speed: np.ndarray, turn: np.ndarray, fs: float,
+                bursts: list[tuple[np.ndarray, int]] | None = None) -> dict[str, float]:
+    """The bursts' shape (R4, T2, T3), from every burst (``burst_peaks``) with
+    BURST_LOOK_S before and BURST_COAST_S after it tracked (each (T, N)):
+    ``burst_coast_time``, tau of the coast exp(-t / tau), from the median of
+    log(u[t+1] / u[t]) over the samples after the peak; ``burst_turn_lead``, the median
+    over bursts of how long before the peak the fish turns (the time centroid of its
+    turn rate from BURST_LOOK_S before the peak to BURST_COAST_S after it);
+    ``burst_turn_after``, the median over bursts of the mean turn rate in the
+    BURST_COAST_S after the peak over that before it (0: the turn is over when the push
+    peaks); ``burst_rise_time``, the mean time from the slowest speed in the
+    BURST_LOOK_S before the peak to the peak. NaN where no burst qualifies."""
+    s, w = np.asarray(speed, float), np.asarray(turn, float)
+    look, after = max(int(round(BURST_LOOK_S * fs)), 2), max(int(round(BURST_COAST_S * fs)), 2)
+    peaks = burst_peaks(s) if bursts is None else bursts
+    lag = np.arange(look, -after - 1, -1) / fs  # seconds before the peak
+    logs, leads, ratios, rises = [], [], [], []
+    runs = [(k, a, b) for k in range(s.shape[1])
+            for a, b in _runs(np.isfinite(s[:, k]), 3)]
+    for (k, a, _), (idx, _) in zip(runs, peaks):
+        for p in idx + a:
+            if p - look < a or p + after >= s.shape[0] or not np.isfinite(
+                    s[p - look:p + after + 1, k]).all():
+                continue
+            rises.append((look - int(np.argmin(s[p - look:p + 1, k]))) / fs)
+            u = s[p:p + after + 1, k]
+            moving = (u[1:] > 0) & (u[:-1] > 0)
+            logs.extend(np.log(u[1:][moving] / u[:-1][moving]))
+            pre, post = w[p - look:p + 1, k], w[p + 1:p + after + 1, k]
+            if np.isfinite(pre).all() and np.isfinite(post).all() and pre.mean() > 0:
+                both = np.concatenate((pre, post))
+                leads.append(float(np.dot(both, lag)) / float(both.sum()))
+                ratios.append(post.mean() / pre.mean())
+    rate = float(np.median(logs)) if logs else math.nan
+    return {"burst_coast_time": -1.0 / (rate * fs) if rate < 0 else math.nan,
+            "burst_turn_lead": float(np.median(leads)) if leads else math.nan,
+            "burst_turn_after": float(np.median(ratios)) if ratios else math.nan,
+            "burst_rise_time": float(np.mean(rises)) if rises else math.nan}
+
+
 def _burst_rate(runs: list[tuple[np.ndarray, int]], fs: float) -> float:
     samples = sum(n for _, n in runs)
     return float(sum(p.size for p, _ in runs) * fs / samples) if samples else math.nan
@@ -604,6 +646,7 @@ def topview_metrics(position: np.ndarray, fs: float,
         "turn_rate_p90": turn_p90,
         "burst_rate": _burst_rate(bursts, fs),
         "burst_interval_cv": _burst_interval_cv(bursts),
+        **burst_shape(kin["speed"], turn, fs, bursts),
         "rest_share": float(np.mean(sp < REST_BL_S)) if sp.size else math.nan,
         "spectrum_slope": loglog_slope(freqs, power, spectrum_band(fs)),
         "wall_share": wall_share(pos, arena) if arena is not None else math.nan,

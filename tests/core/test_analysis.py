@@ -465,3 +465,42 @@ def test_turn_rate_p90_of_two_turning_speeds():
     m = analysis.topview_metrics(np.stack(fish, axis=1), fs, None)
     assert m["turn_rate_p90"] == pytest.approx(2.0, rel=1e-3)
     assert m["turn_rate_p10"] == pytest.approx(0.5, rel=1e-3)
+
+
+def _burst_and_coast(fs: float, seconds: float, tau: float, turn_before: bool,
+                     period: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """Speed (T, 1): every ``period`` a linear rise over 0.1 s to 8 BL/s, then a coast
+    8 exp(-t / tau); turn rate (T, 1): 3 rad/s over the 0.1 s before each peak and 0.3
+    after (``turn_before``), else 0.3 before and 3 after."""
+    t = np.arange(int(seconds * fs)) / fs
+    since = (t - 0.3) % period  # the peaks at 0.4, 0.9, ...
+    rise, coast = since < 0.1, since >= 0.1
+    low = 8.0 * np.exp(-(period - 0.1) / tau)
+    speed = np.where(rise, low + (8.0 - low) * since / 0.1, 8.0 * np.exp(-(since - 0.1) / tau))
+    high, low = (3.0, 0.3) if turn_before else (0.3, 3.0)
+    turn = np.where(rise, high, np.where(coast & (since < 0.25), low, 0.3))
+    speed[t < 0.3] = 2.0
+    return speed[:, None], turn[:, None]
+
+
+def test_burst_shape_of_a_known_burst_and_coast():
+    """The burst's shape (R4, T2, T3): the coast's time constant, the rise, a turn made
+    before the peak (a lead of about 0.05 s, little left after it) against one made
+    after it (a negative lead, more after than before)."""
+    fs = 100.0
+    speed, first = _burst_and_coast(fs, 30.0, 0.25, True)
+    got = analysis.burst_shape(speed, first, fs)
+    assert got["burst_coast_time"] == pytest.approx(0.25, rel=0.05)
+    assert got["burst_rise_time"] == pytest.approx(0.1, abs=0.015)
+    assert 0.02 < got["burst_turn_lead"] < 0.08 and got["burst_turn_after"] < 0.5
+    _, late = _burst_and_coast(fs, 30.0, 0.25, False)
+    later = analysis.burst_shape(speed, late, fs)
+    assert later["burst_turn_lead"] < 0.0 and later["burst_turn_after"] > 2.0
+    assert analysis.burst_shape(speed, first, fs)["burst_coast_time"] == pytest.approx(
+        analysis.burst_shape(_burst_and_coast(fs, 30.0, 0.5, True)[0], first,
+                             fs)["burst_coast_time"] / 2.0, rel=0.1)
+    flat = analysis.burst_shape(np.full((300, 1), 2.0), np.zeros((300, 1)), fs)
+    assert all(math.isnan(v) for v in flat.values())
+    m = analysis.topview_metrics(np.cumsum(speed / fs, axis=0)[:, :, None] * [1.0, 0.0],
+                                 fs, None)
+    assert m["burst_coast_time"] == pytest.approx(got["burst_coast_time"], rel=0.1)
