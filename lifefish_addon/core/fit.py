@@ -7,6 +7,10 @@ k - 1 self-transitions and one transition to the next bout's module. Stage 2 (3.
 the physical limits are estimated from the same labels (thrust while accelerating,
 drag while gliding and braking, speed and turn-rate limits).
 
+Where the bursts come on a loose beat, the start rule of the beat replaces the counted
+chain: nearly every decision a burst, shaped as the recording's (``_beat_estimate``),
+refined on the burst's shape too (``BEAT_CORRECTIONS``, ``BEAT_TOLERANCES``).
+
 Refinement simulates the preset in a tank of the arena's size and, each round, moves
 the one parameter (``CORRECTIONS``: one parameter per statistic) whose statistic is
 furthest from the recording by a damped secant step in log(parameter): estimation of a
@@ -15,7 +19,7 @@ rounds since the best that are ``LOST`` worse than it) the next starts again fro
 best, with half steps. The round closest to the recording (fewest statistics outside
 ``TOLERANCES``, then the smallest mismatch) is kept.
 
-Equation codes (R, C, H): docs/MODEL.md#equation-codes.
+Equation codes (R, B, T, C, H): docs/MODEL.md#equation-codes.
 """
 
 from __future__ import annotations
@@ -59,6 +63,7 @@ MIN_PULSE_S = 1.0 / 30.0  # shortest thrust pulse: half a tail beat of a 15 Hz b
 # and two steps of the default 60 Hz simulation, so that the step resolves it
 PATIENCE = 3  # rounds since the best, at least LOST worse than it, before going back
 LOST = 2.0  # two more statistics out of tolerance than the best round
+DONE = 0.5  # every statistic within this share of its tolerance: the fit is done
 STALL = 25  # rounds without a new best after which the fit stops (it has converged,
 # or the model cannot get closer: a round costs one simulation of SIM_S seconds)
 MIN_JITTER = 0.02  # rad/s: the smallest refined jitter (below it the model's own
@@ -66,6 +71,10 @@ MIN_JITTER = 0.02  # rad/s: the smallest refined jitter (below it the model's ow
 JITTER_P10 = 0.12566  # 10th percentile of |z|, z standard normal (the jitter's start)
 WALL_BRAKE_S = 0.8  # glass brake of a wall-follower whose base preset has none
 REST_ON = 0.15  # share of samples at rest (analysis.REST_BL_S) that switches B1 on
+BEAT_CV = 0.6  # bursts spaced more regularly than this (burst_interval_cv; 1 at random)
+# are a beat: the beat's start rule (B2-B3, R4, T2-T3) replaces the labelled chain
+BEAT_ACCELERATE = 0.9  # a beating fish's chain: this share of each row to accelerate
+BEAT_FORCE_CV = 0.3  # the burst variety's start (B3), refined on the kurtosis
 
 # statistic -> (kind, tolerance): "rel" |s/r - 1|, "abs" |s - r|, "kurt" ratio of k + 3.
 TOLERANCES: dict[str, tuple[str, float]] = {
@@ -76,6 +85,10 @@ TOLERANCES: dict[str, tuple[str, float]] = {
     "burst_rate": ("rel", 0.35),
     "spectrum_slope": ("abs", 0.7), "wall_share": ("abs", 0.15),
     "rest_share": ("abs", 0.10),
+}
+# the burst's shape (analysis.burst_shape): statistics of a beating fit only
+BEAT_TOLERANCES: dict[str, tuple[str, float]] = {
+    "burst_coast_time": ("rel", 0.25), "burst_turn_after": ("abs", 0.15),
 }
 
 # (group, parameter, statistic, sign of d statistic / d parameter). One line per
@@ -97,6 +110,28 @@ CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
     ("senses", "view_range", "wall_share", -1),
     ("glide", "rest_speed", "rest_share", +1),
 )
+# A beating fit (``_beat_estimate``) moves the burst's own parameters instead: the
+# force on the speed (the coast has no glide drag, R4), the glide's drag on the
+# speed's spread (the glides between bursts slow the fish), the coast on the coast, the
+# turn variety on the turn rate (the glide's angular drag acts in a tenth of the
+# decisions), the settle on the turn left after the peak (T3), the burst variety on
+# the kurtosis (B3).
+BEAT_CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
+    ("accelerate", "force", "speed_median", +1),
+    ("glide", "area_v", "speed_cv", +1),
+    ("accelerate", "coast_time", "burst_coast_time", +1),
+    ("selection", "decision_interval", "burst_rate", -1),
+    ("accelerate", "pulse_time", "accel_skewness", -1),
+    ("accelerate", "force_cv", "accel_kurtosis", +1),
+    ("accelerate", "a_phi", "turn_rate_median", +1),
+    ("accelerate", "turn_settle", "burst_turn_after", +1),
+    ("actuator", "turn_jitter", "turn_rate_p10", +1),
+    ("accelerate", "body_radius", "turn_rate_p90", -1),
+    ("habitat", "wall_distance", "wall_share", -1),
+    ("habitat", "wall_weight", "wall_share", +1),
+    ("senses", "view_range", "wall_share", -1),
+    ("glide", "rest_speed", "rest_share", +1),
+)
 # parameter -> the parameter whose 0 switches it off
 OFF_AT_ZERO = {("actuator", "turn_jitter"): ("actuator", "turn_jitter"),
                ("accelerate", "pulse_time"): ("accelerate", "pulse_time"),
@@ -105,11 +140,15 @@ OFF_AT_ZERO = {("actuator", "turn_jitter"): ("actuator", "turn_jitter"),
                ("glide", "rest_speed"): ("glide", "rest_speed")}
 
 
+def _tolerance(stat: str) -> tuple[str, float]:
+    return TOLERANCES[stat] if stat in TOLERANCES else BEAT_TOLERANCES[stat]
+
+
 def mismatch(stat: str, sim: float | None, rec: float | None) -> float:
     """|difference| in units of the statistic's tolerance (1 = at the limit; nan if unknown)."""
     if sim is None or rec is None or not (math.isfinite(sim) and math.isfinite(rec)):
         return math.nan
-    kind, tol = TOLERANCES[stat]
+    kind, tol = _tolerance(stat)
     if kind == "rel":
         return abs(sim / rec - 1.0) / tol if rec else math.inf
     if kind == "kurt":
@@ -120,7 +159,7 @@ def mismatch(stat: str, sim: float | None, rec: float | None) -> float:
 
 def _measure(stat: str, value: float) -> float:
     """The scale the corrections work on: log for ratio statistics, else as is."""
-    kind = TOLERANCES[stat][0]
+    kind = _tolerance(stat)[0]
     if kind == "rel":
         return math.log(max(value, 1e-9))
     if kind == "kurt":
@@ -277,6 +316,7 @@ def direct_estimate(rec: Recording, base: FishParams, name: str = "Fitted",
         d["posture"]["max_pitch"] = _clip("posture", "max_pitch", 0.0)
     d["senses"]["view_range"] = _clip("senses", "view_range", WALL_VIEW_BL * blm)
     _pulse_estimate(d, labels, acc * blm, fs, base)
+    _beat_estimate(d, kin, fs)
     _jitter_estimate(d, turn)
     _rest_estimate(d, sp, blm)
     _wall_estimate(d, rec, base)
@@ -312,6 +352,60 @@ def _pulse_estimate(d: dict, labels: np.ndarray, acc: np.ndarray, fs: float,
                                          base.accelerate.mass * a_acc * bout / pulse)
     d["selection"]["decision_interval"] = max(d["selection"]["decision_interval"],
                                               pulse_span(pulse, ramp))
+
+
+def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
+    """Start rule of the beat, into the preset dict ``d``: on where the fish pulse (R3)
+    and their bursts come more regularly than BEAT_CV (``analysis.burst_interval_cv``).
+    Each chain row goes BEAT_ACCELERATE to accelerate (the rest as counted), so that
+    nearly every decision is a burst: the interval is that share over the burst rate,
+    its variety (B2) the bursts' own CV. The burst's shape comes from the recording's
+    (``analysis.burst_shape``): the pulse half the rise (its fade-in is the other half)
+    at the R3 estimate's impulse, the coast (R4) its coast time; the fish see the glass
+    from as far as a fast burst (the speed's 90th percentile) carries them, pulse and
+    coast (at least WALL_VIEW_BL: else the glass brake, H4, cuts the bursts short near
+    it); the turn leads by half
+    the pulse (T2) and settles over half the coast window (T3); the burst variety (B3)
+    starts at BEAT_FORCE_CV. Off otherwise: the five at 0, whatever the base's."""
+    sel, acc, u = d["selection"], d["accelerate"], kin["speed"]
+    cv, rate = analysis.burst_interval_cv(u), analysis.burst_rate(u, fs)
+    shape = analysis.burst_shape(u, kin["turn_rate"], fs)
+    coast, rise = shape["burst_coast_time"], shape["burst_rise_time"]
+    sel["interval_cv"] = 0.0
+    for name in ("coast_time", "turn_lead", "turn_settle", "force_cv"):
+        acc[name] = 0.0
+    if not (acc["pulse_time"] > 0 and cv < BEAT_CV and rate > 0
+            and math.isfinite(coast) and math.isfinite(rise)):
+        return
+    sel["decision_interval"] = _clip("selection", "decision_interval",
+                                     BEAT_ACCELERATE / rate)
+    sel["interval_cv"] = _clip("selection", "interval_cv", cv)
+    for key in ("free_matrix", "target_matrix"):
+        sel[key] = [_beat_row(row) for row in sel[key]]
+    pulse = _clip("accelerate", "pulse_time", max(rise / 2.0, MIN_PULSE_S))
+    acc["force"] = _clip("accelerate", "force", acc["force"] * acc["pulse_time"] / pulse)
+    acc["pulse_time"] = pulse
+    acc["coast_time"] = _clip("accelerate", "coast_time", coast)
+    reach = float(np.nanpercentile(u, 90)) * (pulse_span(pulse, d["actuator"]["ramp_time"])
+                                              + coast)  # BL a fast burst carries the fish
+    d["senses"]["view_range"] = _clip("senses", "view_range", max(reach, WALL_VIEW_BL)
+                                      * d["fin"]["body_length"])
+    acc["turn_lead"] = _clip("accelerate", "turn_lead", pulse / 2.0)
+    acc["turn_settle"] = _clip("accelerate", "turn_settle", analysis.BURST_COAST_S / 2.0)
+    acc["force_cv"] = BEAT_FORCE_CV
+
+
+def _beat_row(row: list[float]) -> list[float]:
+    """A chain row that goes BEAT_ACCELERATE to accelerate, the rest shared as counted."""
+    rest = sum(row[1:])
+    others = [x / rest for x in row[1:]] if rest > 0 else [1.0 / (len(row) - 1)] * (
+        len(row) - 1)
+    return [BEAT_ACCELERATE] + [(1.0 - BEAT_ACCELERATE) * x for x in others]
+
+
+def beats(params: FishParams) -> bool:
+    """Whether a preset is a beating fit's (``_beat_estimate``): a rhythm and a coast."""
+    return params.selection.interval_cv > 0 and params.accelerate.coast_time > 0
 
 
 def _jitter_estimate(d: dict, turn: np.ndarray) -> None:
@@ -459,12 +553,13 @@ def simulated_stats(params: FishParams, rec: Recording, seed: int, n_fish: int |
     return out
 
 
-def score(sim: dict[str, float], target: dict[str, float]) -> float:
+def score(sim: dict[str, float], target: dict[str, float],
+          stats: tuple[str, ...] = STATS) -> float:
     """Statistics outside tolerance (hard containment above CONTAINED_LIMIT counts as
     two: fish held against the wall are worse than any one statistic missed), plus a
     tenth of the mean squared mismatch (each capped at 10): at most 0.1, so it only
     ranks rounds with as many statistics out."""
-    m = [mismatch(k, sim[k], target[k]) for k in STATS]
+    m = [mismatch(k, sim[k], target[k]) for k in stats]
     m = [min(x, 10.0) for x in m if math.isfinite(x)]
     walls = sim.get("contained_share", 0.0) > CONTAINED_LIMIT
     return float(sum(x > 1.0 for x in m) + 2 * walls
@@ -473,7 +568,7 @@ def score(sim: dict[str, float], target: dict[str, float]) -> float:
 
 def _default_slope(stat: str) -> float:
     """|d measure / d log(parameter)| assumed before a secant is known."""
-    return 1.0 if TOLERANCES[stat][0] != "abs" else 0.1
+    return 1.0 if _tolerance(stat)[0] != "abs" else 0.1
 
 
 def _step(p: float, stat: str, now: float, goal: float, slope: float | None,
@@ -489,10 +584,10 @@ def _value(params: FishParams, group: str, name: str) -> float:
 
 
 def _slope(history: list[tuple[FishParams, dict]], group: str, name: str,
-           stat: str) -> float | None:
+           stat: str, corrections=CORRECTIONS) -> float | None:
     """d statistic / d log(parameter) from the last round that changed only it."""
     tied = {(group, name)} | ({("accelerate", "force")} if name == "pulse_time" else set())
-    others = [(g, n) for g, n, _, _ in CORRECTIONS if (g, n) not in tied]
+    others = [(g, n) for g, n, _, _ in corrections if (g, n) not in tied]
     for (p0, s0), (p1, s1) in zip(history[-2::-1], history[:0:-1]):
         x0, x1 = _value(p0, group, name), _value(p1, group, name)
         if (x0 > 0 and x1 > 0 and x0 != x1 and math.isfinite(s0[stat])
@@ -502,14 +597,15 @@ def _slope(history: list[tuple[FishParams, dict]], group: str, name: str,
 
 
 def correct(params: FishParams, history: list[tuple[FishParams, dict]],
-            target: dict[str, float], damping: float = DAMPING) -> FishParams:
+            target: dict[str, float], damping: float = DAMPING,
+            corrections: tuple[tuple[str, str, str, int], ...] = CORRECTIONS) -> FishParams:
     """One CORRECTIONS parameter moved by a secant step (a share ``damping`` of it) on
     its own statistic: the one whose statistic is furthest out, skipping parameters
     held at their range's end. ``history[-1]`` is the round of ``params``. Returns
     ``params`` itself when nothing is left to correct."""
     now = history[-1][1]
     todo = [(mismatch(stat, now[stat], target[stat]), g, n, stat, sign)
-            for g, n, stat, sign in CORRECTIONS]
+            for g, n, stat, sign in corrections]
     for m, group, name, stat, sign in sorted(todo, key=lambda t: -t[0] if math.isfinite(
             t[0]) else 0.0):
         if not (math.isfinite(m) and m > 0.25):
@@ -517,7 +613,7 @@ def correct(params: FishParams, history: list[tuple[FishParams, dict]],
         switch = OFF_AT_ZERO.get((group, name))
         if switch is not None and _value(params, *switch) == 0.0:
             continue
-        slope = _slope(history, group, name, stat)
+        slope = _slope(history, group, name, stat, corrections)
         x = max(_value(params, group, name), 1e-6)
         new = _bounded(params, group, name,
                        _clip(group, name, _step(x, stat, now[stat], target[stat], slope,
@@ -583,6 +679,8 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
     sample = sample_windows(rec)
     target = analysis.topview_metrics(sample.position, sample.fps, sample.arena)
     params = direct_estimate(rec, base, name, seed)
+    stats_fitted, corrections = ((STATS + tuple(BEAT_TOLERANCES), BEAT_CORRECTIONS)
+                                 if beats(params) else (STATS, CORRECTIONS))
     history: list[tuple[FishParams, dict]] = []
     best: tuple[float, FishParams, dict] | None = None
     lost, damping, measured, best_round = 0, DAMPING, [], 0
@@ -590,12 +688,12 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
         stats = simulated_stats(params, rec, seed)
         history.append((params, stats))
         measured.append(stats)
-        s = score(stats, target)
+        s = score(stats, target, stats_fitted)
         if best is None or s < best[0]:
             best, lost, best_round = (s, params, stats), 0, i
         elif s >= best[0] + LOST:
             lost += 1
-        done = (all(not mismatch(k, stats[k], target[k]) > 0.5 for k in STATS)
+        done = (all(not mismatch(k, stats[k], target[k]) > DONE for k in stats_fitted)
                 or i - best_round >= STALL)
         stop = progress is not None and progress((i + 1) / (rounds + 1),
                                                  f"round {i}: score {s:.2f}") is False
@@ -604,7 +702,7 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
         if lost >= PATIENCE:  # back to the best; the next secant starts from it
             params, lost, damping = best[1], 0, damping / 2.0
             history.append((best[1], best[2]))
-        nxt = correct(params, history, target, damping)
+        nxt = correct(params, history, target, damping, corrections)
         if nxt is params:
             break
         params = nxt
@@ -617,7 +715,7 @@ def table(result: FitResult) -> str:
     """The recording's statistics against the direct estimate's and the fitted ones."""
     lines = [f"{'statistic':<18} {'recording':>10} {'before':>10} {'after':>10}  within",
              "-" * 62]
-    for k in STATS:
+    for k in STATS + (tuple(BEAT_TOLERANCES) if beats(result.params) else ()):
         r, b, a = result.target[k], result.before[k], result.after[k]
         m = mismatch(k, a, r)
         ok = "n/a" if not math.isfinite(m) else ("yes" if m <= 1.0 else "no")

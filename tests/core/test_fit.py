@@ -88,6 +88,39 @@ def test_start_rules_turn_the_pulse_and_wall_following_on_where_the_recording_sh
     assert (r.accelerate.pulse_time > 0) == (skew > 0)
 
 
+def test_the_beat_starts_where_the_bursts_come_regularly(large, tmp_path):
+    """The beat's start rule: the 15 fish burst on a loose beat (bursts' CV under
+    BEAT_CV): nearly every decision accelerates, on an interval of the burst rate, with
+    the bursts' own rhythm, a coast (R4) of the recording's, the R3 estimate's impulse,
+    a turn lead and settle, and a burst variety. The 8 fish burst at random: off, the
+    chain as counted. A beating preset is fitted on the burst's shape too."""
+    _, rec = large
+    base = load_preset("sapphire_devil")
+    plain = fit.direct_estimate(rec, base)
+    m = analysis.topview_metrics(rec.position, rec.fps, rec.arena)
+    assert m["burst_interval_cv"] < fit.BEAT_CV
+    with pytest.MonkeyPatch.context() as mp:  # the same estimate without the beat
+        mp.setattr(fit, "BEAT_CV", 0.0)
+        counted = fit.direct_estimate(rec, base)
+    p = plain
+    assert fit.beats(p) and not fit.beats(counted)
+    assert p.selection.interval_cv == pytest.approx(m["burst_interval_cv"], rel=0.1)
+    assert [r[0] for r in p.selection.free_matrix] == [fit.BEAT_ACCELERATE] * 4
+    np.testing.assert_allclose(np.sum(p.selection.free_matrix, axis=1), 1.0)
+    assert p.selection.decision_interval == pytest.approx(
+        fit.BEAT_ACCELERATE / m["burst_rate"], rel=0.2)
+    assert p.accelerate.coast_time == pytest.approx(m["burst_coast_time"], rel=0.2)
+    a, c = p.accelerate, counted.accelerate
+    assert a.force * a.pulse_time == pytest.approx(c.force * c.pulse_time)
+    assert 0 < a.turn_lead < a.pulse_time and a.turn_settle > 0 and a.force_cv > 0
+    small = tracks.load_tracks(recording(SMALL, tmp_path), body_length_m=BLM)
+    q = fit.direct_estimate(small, base)
+    assert not fit.beats(q) and q.accelerate.coast_time == 0.0
+    assert q.selection.free_matrix[0][0] != fit.BEAT_ACCELERATE
+    beat_stats = {s for _, _, s, _ in fit.BEAT_CORRECTIONS}
+    assert set(fit.BEAT_TOLERANCES) <= beat_stats
+
+
 def test_pulse_correction_keeps_the_impulse_and_off_parameters_stay_off():
     """Only the skewness is out: the pulse moves and the force with it (F x P kept).
     Only the wall time is out and wall-following is off: the view range moves."""
