@@ -3,6 +3,7 @@ drag in glide, cruise and brake (eqs. 12-16), and the physical limits of speed a
 rate, on single steps with known answers and on whole runs."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -215,7 +216,9 @@ def test_b1_an_accelerating_fish_does_not_rest_and_off_rests_none():
 
 
 def test_b1_rest_speed_gives_bout_and_rest_swimming():
-    fp = load_preset("zebrafish")
+    # a fixed zebrafish that glides between its bursts (the shipped one beats: nearly
+    # every decision a burst, and a fish rests only out of the accelerate module)
+    fp = load_preset(Path(__file__).parents[1] / "data" / "zebrafish_before_round_arenas.json")
     moving = run(fp, n=4, seconds=20.0, fps=30.0)
     resting = run(fp.replace("glide", rest_speed=0.5 * fp.actuator.max_speed), n=4,
                   seconds=20.0, fps=30.0)
