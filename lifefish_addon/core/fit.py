@@ -111,14 +111,12 @@ CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
     ("glide", "rest_speed", "rest_share", +1),
 )
 # A beating fit (``_beat_estimate``) moves the burst's own parameters instead: the
-# force on the speed (the coast has no glide drag, R4), the glide's drag on the
-# speed's spread (the glides between bursts slow the fish), the coast on the coast, the
+# force on the speed (the coast has no glide drag, R4), the coast on the coast, the
 # turn variety on the turn rate (the glide's angular drag acts in a tenth of the
 # decisions), the settle on the turn left after the peak (T3), the burst variety on
 # the kurtosis (B3).
 BEAT_CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
     ("accelerate", "force", "speed_median", +1),
-    ("glide", "area_v", "speed_cv", +1),
     ("accelerate", "coast_time", "burst_coast_time", +1),
     ("selection", "decision_interval", "burst_rate", -1),
     ("accelerate", "pulse_time", "accel_skewness", -1),
