@@ -97,12 +97,8 @@ BEAT_TOLERANCES: dict[str, tuple[str, float]] = {
 # direct estimate's start rule decides whether they are on), hands over to the next.
 # The thrust pulse moves at constant impulse (force x pulse_time): at a given speed and
 # burst rate the skewness is set by how brief the burst is, not by its size.
-CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
-    ("glide", "area_v", "speed_median", -1),
-    ("accelerate", "force", "speed_cv", +1),
-    ("selection", "decision_interval", "burst_rate", -1),
-    ("accelerate", "pulse_time", "accel_skewness", -1),
-    ("glide", "area_w", "turn_rate_median", -1),
+Correction = tuple[str, str, str, int]
+_TURNS_WALLS_REST: tuple[Correction, ...] = (  # the lines every fit shares
     ("actuator", "turn_jitter", "turn_rate_p10", +1),
     ("accelerate", "body_radius", "turn_rate_p90", -1),
     ("habitat", "wall_distance", "wall_share", -1),
@@ -110,12 +106,19 @@ CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
     ("senses", "view_range", "wall_share", -1),
     ("glide", "rest_speed", "rest_share", +1),
 )
+CORRECTIONS: tuple[Correction, ...] = (
+    ("glide", "area_v", "speed_median", -1),
+    ("accelerate", "force", "speed_cv", +1),
+    ("selection", "decision_interval", "burst_rate", -1),
+    ("accelerate", "pulse_time", "accel_skewness", -1),
+    ("glide", "area_w", "turn_rate_median", -1),
+) + _TURNS_WALLS_REST
 # A beating fit (``_beat_estimate``) moves the burst's own parameters instead: the
 # force on the speed (the coast has no glide drag, R4), the coast on the coast, the
 # turn variety on the turn rate (the glide's angular drag acts in a tenth of the
 # decisions), the settle on the turn left after the peak (T3), the burst variety on
 # the kurtosis (B3).
-BEAT_CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
+BEAT_CORRECTIONS: tuple[Correction, ...] = (
     ("accelerate", "force", "speed_median", +1),
     ("accelerate", "coast_time", "burst_coast_time", +1),
     ("selection", "decision_interval", "burst_rate", -1),
@@ -123,13 +126,7 @@ BEAT_CORRECTIONS: tuple[tuple[str, str, str, int], ...] = (
     ("accelerate", "force_cv", "accel_kurtosis", +1),
     ("accelerate", "a_phi", "turn_rate_median", +1),
     ("accelerate", "turn_settle", "burst_turn_after", +1),
-    ("actuator", "turn_jitter", "turn_rate_p10", +1),
-    ("accelerate", "body_radius", "turn_rate_p90", -1),
-    ("habitat", "wall_distance", "wall_share", -1),
-    ("habitat", "wall_weight", "wall_share", +1),
-    ("senses", "view_range", "wall_share", -1),
-    ("glide", "rest_speed", "rest_share", +1),
-)
+) + _TURNS_WALLS_REST
 # parameter -> the parameter whose 0 switches it off
 OFF_AT_ZERO = {("actuator", "turn_jitter"): ("actuator", "turn_jitter"),
                ("accelerate", "pulse_time"): ("accelerate", "pulse_time"),
@@ -582,7 +579,7 @@ def _value(params: FishParams, group: str, name: str) -> float:
 
 
 def _slope(history: list[tuple[FishParams, dict]], group: str, name: str,
-           stat: str, corrections=CORRECTIONS) -> float | None:
+           stat: str, corrections: tuple[Correction, ...] = CORRECTIONS) -> float | None:
     """d statistic / d log(parameter) from the last round that changed only it."""
     tied = {(group, name)} | ({("accelerate", "force")} if name == "pulse_time" else set())
     others = [(g, n) for g, n, _, _ in corrections if (g, n) not in tied]
@@ -596,7 +593,7 @@ def _slope(history: list[tuple[FishParams, dict]], group: str, name: str,
 
 def correct(params: FishParams, history: list[tuple[FishParams, dict]],
             target: dict[str, float], damping: float = DAMPING,
-            corrections: tuple[tuple[str, str, str, int], ...] = CORRECTIONS) -> FishParams:
+            corrections: tuple[Correction, ...] = CORRECTIONS) -> FishParams:
     """One CORRECTIONS parameter moved by a secant step (a share ``damping`` of it) on
     its own statistic: the one whose statistic is furthest out, skipping parameters
     held at their range's end. ``history[-1]`` is the round of ``params``. Returns
