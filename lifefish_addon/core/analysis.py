@@ -451,19 +451,25 @@ def _runs(valid: np.ndarray, min_len: int) -> list[tuple[int, int]]:
     return [(a, b) for a, b in zip(edges[0::2], edges[1::2]) if b - a >= min_len]
 
 
+def _fish_runs(s: np.ndarray) -> list[tuple[int, int, int]]:
+    """(fish, start, stop) of every unbroken run of finite samples of ``s`` (T, N), fish
+    by fish: the order ``burst_peaks`` lists its runs in."""
+    return [(k, a, b) for k in range(s.shape[1]) for a, b in _runs(np.isfinite(s[:, k]), 3)]
+
+
 def burst_peaks(speed: np.ndarray) -> list[tuple[np.ndarray, int]]:
-    """Per unbroken run of finite samples (of each fish of ``speed`` (T, N)): the sample
-    indices of its bursts, the speed peaks with prominence >= BURST_PROMINENCE_STD x the
-    speed's std, and the run's length."""
+    """Per unbroken run of finite samples (of each fish of ``speed`` (T, N), in
+    ``_fish_runs``' order): the sample indices of its bursts within the run, the speed
+    peaks with prominence >= BURST_PROMINENCE_STD x the speed's std, and the run's
+    length."""
     s = np.asarray(speed, dtype=float)
     fin = s[np.isfinite(s)]
     threshold = BURST_PROMINENCE_STD * float(fin.std()) if fin.size else math.inf
     out = []
-    for k in range(s.shape[1]):
-        for a, b in _runs(np.isfinite(s[:, k]), 3):
-            run = s[a:b, k]
-            peaks = local_maxima(run)
-            out.append((peaks[peak_prominences(run, peaks) >= threshold], b - a))
+    for k, a, b in _fish_runs(s):
+        run = s[a:b, k]
+        peaks = local_maxima(run)
+        out.append((peaks[peak_prominences(run, peaks) >= threshold], b - a))
     return out
 
 
@@ -496,9 +502,7 @@ def burst_shape(speed: np.ndarray, turn: np.ndarray, fs: float,
     peaks = burst_peaks(s) if bursts is None else bursts
     lag = np.arange(look, -after - 1, -1) / fs  # seconds before the peak
     logs, leads, ratios, rises = [], [], [], []
-    runs = [(k, a, b) for k in range(s.shape[1])
-            for a, b in _runs(np.isfinite(s[:, k]), 3)]
-    for (k, a, _), (idx, _) in zip(runs, peaks):
+    for (k, a, _), (idx, _) in zip(_fish_runs(s), peaks):
         for p in idx + a:
             if p - look < a or p + after >= s.shape[0] or not np.isfinite(
                     s[p - look:p + after + 1, k]).all():
@@ -517,6 +521,15 @@ def burst_shape(speed: np.ndarray, turn: np.ndarray, fs: float,
             "burst_turn_lead": float(np.median(leads)) if leads else math.nan,
             "burst_turn_after": float(np.median(ratios)) if ratios else math.nan,
             "burst_rise_time": float(np.mean(rises)) if rises else math.nan}
+
+
+def burst_metrics(speed: np.ndarray, turn: np.ndarray, fs: float) -> dict[str, float]:
+    """``burst_rate``, ``burst_interval_cv`` and ``burst_shape``'s four, from one search
+    for the bursts (``burst_peaks``)."""
+    bursts = burst_peaks(speed)
+    return {"burst_rate": _burst_rate(bursts, fs),
+            "burst_interval_cv": _burst_interval_cv(bursts),
+            **burst_shape(speed, turn, fs, bursts)}
 
 
 def _burst_rate(runs: list[tuple[np.ndarray, int]], fs: float) -> float:
@@ -632,7 +645,6 @@ def topview_metrics(position: np.ndarray, fs: float,
     acc = kin["acceleration"]
     freqs, power = position_spectrum(pos, fs)
     turn = kin["turn_rate"]
-    bursts = burst_peaks(kin["speed"])  # one search for the rate and the spacing
     turned = bool(np.isfinite(turn).any())
     turn_median = float(np.nanmedian(turn)) if turned else math.nan
     turn_p10, turn_p90 = ((float(v) for v in np.nanpercentile(turn, [10, 90])) if turned
@@ -644,9 +656,7 @@ def topview_metrics(position: np.ndarray, fs: float,
         "accel_kurtosis": kurtosis(acc),
         "turn_rate_median": turn_median, "turn_rate_p10": turn_p10,
         "turn_rate_p90": turn_p90,
-        "burst_rate": _burst_rate(bursts, fs),
-        "burst_interval_cv": _burst_interval_cv(bursts),
-        **burst_shape(kin["speed"], turn, fs, bursts),
+        **burst_metrics(kin["speed"], turn, fs),
         "rest_share": float(np.mean(sp < REST_BL_S)) if sp.size else math.nan,
         "spectrum_slope": loglog_slope(freqs, power, spectrum_band(fs)),
         "wall_share": wall_share(pos, arena) if arena is not None else math.nan,

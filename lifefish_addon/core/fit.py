@@ -359,13 +359,13 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     at the R3 estimate's impulse, the coast (R4) its coast time; the fish see the glass
     from as far as a fast burst (the speed's 90th percentile) carries them, pulse and
     coast (at least WALL_VIEW_BL: else the glass brake, H4, cuts the bursts short near
-    it); the turn leads by half
-    the pulse (T2) and settles over half the coast window (T3); the burst variety (B3)
-    starts at BEAT_FORCE_CV. Off otherwise: the five at 0, whatever the base's."""
+    it); the turn leads by half the pulse (T2) and settles over half the coast window
+    (T3); the burst variety (B3) starts at BEAT_FORCE_CV. Off otherwise: the five at 0,
+    whatever the base's."""
     sel, acc, u = d["selection"], d["accelerate"], kin["speed"]
-    cv, rate = analysis.burst_interval_cv(u), analysis.burst_rate(u, fs)
-    shape = analysis.burst_shape(u, kin["turn_rate"], fs)
-    coast, rise = shape["burst_coast_time"], shape["burst_rise_time"]
+    m = analysis.burst_metrics(u, kin["turn_rate"], fs)
+    cv, rate = m["burst_interval_cv"], m["burst_rate"]
+    coast, rise = m["burst_coast_time"], m["burst_rise_time"]
     sel["interval_cv"] = 0.0
     for name in ("coast_time", "turn_lead", "turn_settle", "force_cv"):
         acc[name] = 0.0
