@@ -13,8 +13,8 @@ from .core import analysis
 METRICS: tuple[tuple[str, str], ...] = (
     ("speed_median", "BL/s"), ("speed_cv", ""), ("accel_skewness", ""),
     ("accel_kurtosis", "excess"), ("turn_rate_median", "rad/s"), ("burst_rate", "1/s"),
-    ("burst_interval_cv", ""), ("burst_coast_time", "s"), ("burst_rise_time", "s"),
-    ("burst_turn_lead", "s"), ("burst_turn_after", "ratio"),
+    ("burst_interval_cv", ""), ("burst_coast_time", "s"), ("burst_coast_power", ""),
+    ("burst_rise_time", "s"), ("burst_turn_lead", "s"), ("burst_turn_after", "ratio"),
     ("spectrum_slope", ""), ("wall_share", "share"), ("height_used", "BL"),
     ("nn_distance_median", "BL"), ("polarisation_mean", ""),
 )

@@ -7,7 +7,8 @@ bias + R(a_theta) + aim, phi = 90 + R(a_phi) + aim, each within 90 +- 89 degrees
 
 Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``); a
 pulse's turn comes first and settles in the coast (T2-T3, ``envelope``, ``straighten``),
-its coast decays exponentially (R4, ``drag``) and its force varies from burst to burst
+its coast decays exponentially (R4, ``drag``) or flattens as it slows (R5,
+``coast_shape``) and its force varies from burst to burst
 (B3, ``thrust``); a slow fish out of the accelerate module rests (B1, ``rest``), the
 thrust and drag on the speed ramp between modules (``ramps.py``, R1-R2), a fish steers
 past the bodies ahead last (``collision.py``, C3-C5), and near the glass it swims
@@ -137,7 +138,7 @@ class Actuator:
         self._burst_shape(P, n)
 
     def _burst_shape(self, P: Traits, n: int) -> None:
-        """R4, T2, T3 for pulsing fish: the exponential coast's per-step rate, the turn
+        """R4-R5, T2, T3 for pulsing fish: the coast's per-step rate and power, the turn
         lead's span and force share, the turn settle's per-step rate (each 0 where off)."""
         pulsing = self.pulse_time > 0
         coast = pulsing & (P.accelerate.coast_time > 0)  # R4: exponential coast
@@ -147,6 +148,9 @@ class Actuator:
             self.bv_table[coast, 0] = 0.0
         self.coast_rate = np.where(coast, self.dt / np.where(coast, P.accelerate.coast_time,
                                                               1.0), 0.0)
+        self.coast_power = np.where(coast, P.accelerate.coast_power, 0.0)  # R5
+        self.power_on = bool(np.any(self.coast_power > 0))
+        self.coast_peak = np.zeros(n)
         self.turn_lead = P.accelerate.turn_lead  # T2
         self.lead_on = bool(np.any(pulsing & (self.turn_lead > 0)))
         self.turn_time = np.where(self.turn_lead > 0, self.turn_lead, self.pulse_time)
@@ -167,6 +171,8 @@ class Actuator:
         lead and the thrust's starts after it; without one they are the same."""
         new = (s.decision_count != self.pulse_seen) & s.acc
         self.pulse_elapsed[new] = 0.0
+        if self.power_on:  # R5: the burst's top speed, from its decision on
+            self.coast_peak[new] = s.speed[new]
         copyto(self.pulse_seen, s.decision_count)
         mid = self.pulse_elapsed + 0.5 * self.dt
         self.pulse_elapsed += self.dt
@@ -383,7 +389,15 @@ class Actuator:
         s.speed *= self.sq_v
         s.w *= self.sq_w
         if self.coast_on:  # R4: u <- u exp(-dt / tau) in a pulsing accelerate module
-            s.speed *= np.exp(-self.coast_rate * s.acc)
+            s.speed *= np.exp(-self.coast_rate * s.acc * self.coast_shape(s))
+
+    def coast_shape(self, s: School) -> np.ndarray | float:
+        """R5: the coast's rate relative to R4's, (u / u_peak)^m, u_peak the fastest
+        speed since the fish's accelerate decision (1 where m = 0: R4's exponential)."""
+        if not self.power_on:
+            return 1.0
+        np.maximum(self.coast_peak, s.speed, out=self.coast_peak)
+        return (s.speed / np.maximum(self.coast_peak, 1e-12)) ** self.coast_power
 
     def near_glass(self, s: School) -> bool:
         """Whether any fish is close enough to a pane for the glass brake to bind (within

@@ -350,6 +350,8 @@ BURST_INTERVALS_MIN: int = 10
 REST_BL_S = 0.1  # slower than this (BL/s) a fish is at rest (rest_share)
 BURST_LOOK_S = 0.3  # the burst's shape: how far before a peak its turn is sought
 BURST_COAST_S = 0.12  # and how long after it the coast and the settled turn are read
+BURST_TAIL_S = 0.5  # how long after it the coast's shape is read (R5), to the next burst
+COAST_POWERS = np.linspace(0.0, 3.0, 61)  # the powers m it is sought among
 
 
 def central_difference(x: np.ndarray, fs: float) -> np.ndarray:
@@ -523,13 +525,50 @@ def burst_shape(speed: np.ndarray, turn: np.ndarray, fs: float,
             "burst_rise_time": float(np.mean(rises)) if rises else math.nan}
 
 
+def burst_coast_power(speed: np.ndarray, fs: float,
+                      bursts: list[tuple[np.ndarray, int]] | None = None) -> float:
+    """The coast's power m (R5): the median over bursts (``burst_peaks``) of u / u_peak
+    from each peak over BURST_TAIL_S, each burst up to the next, fitted by
+    u / u_peak = (1 + m t / tau)^(-1 / m) (m = 0: exp(-t / tau)), m among COAST_POWERS,
+    tau by least squares through the origin of the linearised curve; the m whose curve
+    is closest in log. NaN where fewer than BURST_INTERVALS_MIN bursts are tracked so
+    long or the median curve does not fall."""
+    s = np.asarray(speed, dtype=float)
+    tail = max(int(round(BURST_TAIL_S * fs)), 3)
+    curves = []
+    for (k, a, b), (idx, _) in zip(_fish_runs(s), burst_peaks(s) if bursts is None else bursts):
+        stops = np.append(idx[1:] + a, b)
+        for p, stop in zip(idx + a, stops):
+            u = s[p:p + tail + 1, k]
+            if u.size == tail + 1 and u[0] > 0:
+                curves.append(np.where(np.arange(tail + 1) < stop - p, u / u[0], np.nan))
+    if len(curves) < BURST_INTERVALS_MIN:
+        return math.nan
+    tracked = np.array(curves)[:, 1:]
+    seen = np.isfinite(tracked).sum(axis=0) >= BURST_INTERVALS_MIN  # lags enough reach
+    c = np.nanmedian(tracked[:, seen], axis=0)
+    t = (np.arange(1, tail + 1) / fs)[seen]
+    ok = (c > 0) & (c < 1)
+    if np.count_nonzero(ok) < 3:
+        return math.nan
+    c, t = c[ok], t[ok]
+    m = COAST_POWERS[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        y = np.where(m > 0, (c ** -m - 1.0) / m, -np.log(c))  # = t / tau
+        rate = (y @ t) / (t @ t)  # 1 / tau per power
+        model = np.where(m > 0, -np.log1p(m * rate[:, None] * t) / m, -rate[:, None] * t)
+    err = np.sum((model - np.log(c)) ** 2, axis=1)
+    return float(COAST_POWERS[int(np.nanargmin(err))])
+
+
 def burst_metrics(speed: np.ndarray, turn: np.ndarray, fs: float) -> dict[str, float]:
-    """``burst_rate``, ``burst_interval_cv`` and ``burst_shape``'s four, from one search
-    for the bursts (``burst_peaks``)."""
+    """``burst_rate``, ``burst_interval_cv``, ``burst_shape``'s four and
+    ``burst_coast_power``, from one search for the bursts (``burst_peaks``)."""
     bursts = burst_peaks(speed)
     return {"burst_rate": _burst_rate(bursts, fs),
             "burst_interval_cv": _burst_interval_cv(bursts),
-            **burst_shape(speed, turn, fs, bursts)}
+            **burst_shape(speed, turn, fs, bursts),
+            "burst_coast_power": burst_coast_power(speed, fs, bursts)}
 
 
 def _burst_rate(runs: list[tuple[np.ndarray, int]], fs: float) -> float:

@@ -110,6 +110,11 @@ class Accelerate(_Group):
                           "exponentially with this time constant (u <- u exp(-dt / tau)) "
                           "instead of under the glide's drag, whose u^2 law and explicit "
                           "step (eq. 13) cut a tall burst short (R4; 0 = the glide's drag)")
+    coast_power: float = p(0.0, 0.0, 3.0, "", "Coast Power",
+                           "With a coast time: the coast slows as the fish does, du/dt = "
+                           "-(u / tau)(u / u_peak)^m with u_peak the burst's top speed, so "
+                           "it flattens out instead of running down to a stop (R5; 0 = "
+                           "exponential, 1 = u_peak / (1 + t / tau); zebrafish about 0.7)")
     turn_lead: float = p(0.0, 0.0, 1.0, "s", "Turn First",
                          "With a thrust pulse: the torque of eq. 9 acts alone for this "
                          "long at each accelerate decision, then the thrust pulse follows "

@@ -504,3 +504,22 @@ def test_burst_shape_of_a_known_burst_and_coast():
     m = analysis.topview_metrics(np.cumsum(speed / fs, axis=0)[:, :, None] * [1.0, 0.0],
                                  fs, None)
     assert m["burst_coast_time"] == pytest.approx(got["burst_coast_time"], rel=0.1)
+
+
+@pytest.mark.parametrize("m", [0.0, 0.7, 1.5])
+def test_burst_coast_power_of_a_known_coast(m):
+    """R5's reading: bursts every 0.6 s, each a 0.1 s rise to 8 BL/s and a coast
+    8 (1 + m t / tau)^(-1/m) (exp(-t / tau) at m = 0): the power comes back within
+    0.15; a speed without bursts gives NaN."""
+    fs, tau, period = 100.0, 0.2, 0.6
+    t = np.arange(int(40 * fs)) / fs
+    since = t % period
+    after = np.maximum(since - 0.1, 0.0)
+    coast = np.exp(-after / tau) if m == 0 else (1.0 + m * after / tau) ** (-1.0 / m)
+    low = coast[int(round((period - 0.01) * fs))]
+    speed = np.where(since < 0.1, low + (1.0 - low) * since / 0.1, coast) * 8.0
+    got = analysis.burst_coast_power(speed[:, None], fs)
+    assert got == pytest.approx(m, abs=0.15)
+    assert math.isnan(analysis.burst_coast_power(np.full((500, 1), 2.0), fs))
+    both = analysis.burst_metrics(speed[:, None], np.zeros((t.size, 1)), fs)
+    assert both["burst_coast_power"] == got

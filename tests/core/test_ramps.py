@@ -146,3 +146,35 @@ def test_r4_the_coast_decays_exponentially_and_lets_a_burst_peak():
     impulse = 0.05 * fp.accelerate.pulse_time / fp.accelerate.mass
     assert peak[3] - peak[2] == pytest.approx(impulse, rel=0.1)
     assert peak[2] > 2.0 * cap
+
+
+def test_r5_the_coast_flattens_as_the_fish_slows():
+    """Coast power (R5): after the pulse each step multiplies the speed by
+    exp(-(dt / tau) (u / u_peak)^m), u_peak the burst's top speed, so the coast follows
+    u_peak (1 + m t / tau)^(-1/m) and stays above R4's exponential; m = 0 is R4's."""
+    from lifefish_addon.core.params import load_preset
+    from lifefish_addon.core.simulate import SimConfig, Tank, simulate
+
+    rows = [[1.0, 0.0, 0.0, 0.0]] * 4
+    fp = (load_preset("p4").replace("individual", variety=0.0)
+          .replace("selection", decision_interval=1.0, free_matrix=rows,
+                   target_matrix=rows)
+          .replace("accelerate", a_theta=0.0, a_phi=0.0, pulse_time=0.05, force=0.1,
+                   coast_time=0.2)
+          .replace("actuator", max_speed=5.0, ramp_time=0.0)
+          .replace("habitat", wall_distance=0.0, wall_brake=0.0, depth_width=0.0))
+    fish = [fp, fp.replace("accelerate", coast_power=0.7),
+            fp.replace("accelerate", coast_power=1.0)]
+    cfg = SimConfig(tank=Tank(np.eye(4), np.full(3, 500.0)), fps=60, n_frames=120, seed=1)
+    u = simulate(fish, cfg, initial_yaw=np.zeros(3), initial_pitch=np.zeros(3)).speed
+    t, shape = np.arange(30) * DT, []
+    for k, m in enumerate((0.0, 0.7, 1.0)):  # the second burst, from each fish's peak
+        top = int(np.argmax(u[55:75, k])) + 55
+        coast = u[top:top + 30, k] / u[top, k]
+        if m == 0.0:  # R4 as before
+            np.testing.assert_allclose(coast[1:] / coast[:-1], math.exp(-DT / 0.2),
+                                       rtol=1e-9)
+        else:  # the closed form, to the explicit steps' error (under 5% in 0.5 s)
+            np.testing.assert_allclose(coast, (1.0 + m * t / 0.2) ** (-1.0 / m), rtol=0.05)
+        shape.append(coast[-1])
+    assert shape[2] > shape[1] > 2.0 * shape[0]
