@@ -33,7 +33,7 @@ import numpy as np
 from . import analysis
 from .params import ACCELERATE, BRAKE, CRUISE, GLIDE, GROUPS, FishParams
 from .simulate import SimConfig, Tank, simulate
-from .tracks import Recording
+from .tracks import Recording, holds
 
 SMOOTH_S = 0.15  # moving average of the acceleration before labelling
 CRUISE_SIGMA = 0.25  # |a| below this x robust std: cruise
@@ -52,7 +52,6 @@ MAX_SIM_FISH = 16
 SAMPLE_S = 300.0
 WINDOW_S = 30.0
 WINDOW_SEGMENTS = 4
-OUTSIDE_BL, OUTSIDE_SHARE = 0.5, 0.01  # a round border holds its tracks: 99% within 0.5 BL
 ROUNDS = 50
 CONTAINED_LIMIT = 0.005  # share of fish-steps held in the tank by the hard constraint
 DAMPING = 0.8  # share of the secant step taken (the statistics are noisy)
@@ -63,7 +62,7 @@ MIN_PULSE_S = 1.0 / 30.0  # shortest thrust pulse: half a tail beat of a 15 Hz b
 # and two steps of the default 60 Hz simulation, so that the step resolves it
 PATIENCE = 3  # rounds since the best, at least LOST worse than it, before going back
 LOST = 2.0  # two more statistics out of tolerance than the best round
-DONE = 0.5  # every statistic within this share of its tolerance: the fit is done
+DONE = 0.25  # every statistic within this share of its tolerance: the fit is done
 STALL = 25  # rounds without a new best after which the fit stops (it has converged,
 # or the model cannot get closer: a round costs one simulation of SIM_S seconds)
 MIN_JITTER = 0.02  # rad/s: the smallest refined jitter (below it the model's own
@@ -89,6 +88,7 @@ TOLERANCES: dict[str, tuple[str, float]] = {
 # the burst's shape (analysis.burst_shape): statistics of a beating fit only
 BEAT_TOLERANCES: dict[str, tuple[str, float]] = {
     "burst_coast_time": ("rel", 0.25), "burst_turn_after": ("abs", 0.15),
+    "burst_coast_power": ("abs", 0.3),
 }
 
 # (group, parameter, statistic, sign of d statistic / d parameter). One line per
@@ -114,13 +114,14 @@ CORRECTIONS: tuple[Correction, ...] = (
     ("glide", "area_w", "turn_rate_median", -1),
 ) + _TURNS_WALLS_REST
 # A beating fit (``_beat_estimate``) moves the burst's own parameters instead: the
-# force on the speed (the coast has no glide drag, R4), the coast on the coast, the
-# turn variety on the turn rate (the glide's angular drag acts in a tenth of the
-# decisions), the settle on the turn left after the peak (T3), the burst variety on
-# the kurtosis (B3).
+# force on the speed (the coast has no glide drag, R4), the coast on the coast and its
+# power on the coast's shape (R5), the turn variety on the turn rate (the glide's
+# angular drag acts in a tenth of the decisions), the settle on the turn left after
+# the peak (T3), the burst variety on the kurtosis (B3).
 BEAT_CORRECTIONS: tuple[Correction, ...] = (
     ("accelerate", "force", "speed_median", +1),
     ("accelerate", "coast_time", "burst_coast_time", +1),
+    ("accelerate", "coast_power", "burst_coast_power", +1),
     ("selection", "decision_interval", "burst_rate", -1),
     ("accelerate", "pulse_time", "accel_skewness", -1),
     ("accelerate", "force_cv", "accel_kurtosis", +1),
@@ -356,18 +357,18 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     nearly every decision is a burst: the interval is that share over the burst rate,
     its variety (B2) the bursts' own CV. The burst's shape comes from the recording's
     (``analysis.burst_shape``): the pulse half the rise (its fade-in is the other half)
-    at the R3 estimate's impulse, the coast (R4) its coast time; the fish see the glass
-    from as far as a fast burst (the speed's 90th percentile) carries them, pulse and
-    coast (at least WALL_VIEW_BL: else the glass brake, H4, cuts the bursts short near
-    it); the turn leads by half the pulse (T2) and settles over half the coast window
-    (T3); the burst variety (B3) starts at BEAT_FORCE_CV. Off otherwise: the five at 0,
-    whatever the base's."""
+    at the R3 estimate's impulse, the coast (R4-R5) its coast time and power; the fish
+    see the glass from as far as a fast burst (the speed's 90th percentile) carries
+    them, pulse and coast (at least WALL_VIEW_BL: else the glass brake, H4, cuts the
+    bursts short near it); the turn leads by half the pulse (T2) and settles over half
+    the coast window (T3); the burst variety (B3) starts at BEAT_FORCE_CV. Off
+    otherwise: the six at 0, whatever the base's."""
     sel, acc, u = d["selection"], d["accelerate"], kin["speed"]
     m = analysis.burst_metrics(u, kin["turn_rate"], fs)
     cv, rate = m["burst_interval_cv"], m["burst_rate"]
     coast, rise = m["burst_coast_time"], m["burst_rise_time"]
     sel["interval_cv"] = 0.0
-    for name in ("coast_time", "turn_lead", "turn_settle", "force_cv"):
+    for name in ("coast_time", "coast_power", "turn_lead", "turn_settle", "force_cv"):
         acc[name] = 0.0
     if not (acc["pulse_time"] > 0 and cv < BEAT_CV and rate > 0
             and math.isfinite(coast) and math.isfinite(rise)):
@@ -381,6 +382,8 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     acc["force"] = _clip("accelerate", "force", acc["force"] * acc["pulse_time"] / pulse)
     acc["pulse_time"] = pulse
     acc["coast_time"] = _clip("accelerate", "coast_time", coast)
+    if math.isfinite(m["burst_coast_power"]):  # R5: the coast's shape, as tracked
+        acc["coast_power"] = _clip("accelerate", "coast_power", m["burst_coast_power"])
     reach = float(np.nanpercentile(u, 90)) * (pulse_span(pulse, d["actuator"]["ramp_time"])
                                               + coast)  # BL a fast burst carries the fish
     d["senses"]["view_range"] = _clip("senses", "view_range", max(reach, WALL_VIEW_BL)
@@ -489,16 +492,15 @@ def sample_windows(rec: Recording, total_s: float = SAMPLE_S,
 
 def round_arena(rec: Recording) -> tuple[float, float, float] | None:
     """(cx, cy, r) in BL of a round arena that holds its tracks, else None: the border is
-    a circle (``Recording.round_arena``) and at most OUTSIDE_SHARE of the tracked samples
-    lie more than OUTSIDE_BL outside it (a border that does not enclose the tracks is
-    not the water's edge: the fit keeps to the box that bounds it)."""
+    a circle (``Recording.round_arena``) that holds them (``tracks.holds``: a border
+    that does not enclose the tracks is not the water's edge; the fit keeps to the box
+    that bounds it)."""
     circle = rec.round_arena()
     if circle is None:
         return None
     xy = rec.position[..., :2].reshape(-1, 2)
     xy = xy[np.isfinite(xy[:, 0])]
-    beyond = np.hypot(xy[:, 0] - circle[0], xy[:, 1] - circle[1]) > circle[2] + OUTSIDE_BL
-    return circle if xy.size and beyond.mean() <= OUTSIDE_SHARE else None
+    return circle if xy.size and holds(rec.arena, xy) else None
 
 
 def tank_for(rec: Recording, view_range: float = 0.0) -> Tank:
@@ -596,7 +598,8 @@ def correct(params: FishParams, history: list[tuple[FishParams, dict]],
             corrections: tuple[Correction, ...] = CORRECTIONS) -> FishParams:
     """One CORRECTIONS parameter moved by a secant step (a share ``damping`` of it) on
     its own statistic: the one whose statistic is furthest out, skipping parameters
-    held at their range's end. ``history[-1]`` is the round of ``params``. Returns
+    held at their range's end and those whose last move did not change their statistic
+    at all. ``history[-1]`` is the round of ``params``. Returns
     ``params`` itself when nothing is left to correct."""
     now = history[-1][1]
     todo = [(mismatch(stat, now[stat], target[stat]), g, n, stat, sign)
@@ -609,6 +612,8 @@ def correct(params: FishParams, history: list[tuple[FishParams, dict]],
         if switch is not None and _value(params, *switch) == 0.0:
             continue
         slope = _slope(history, group, name, stat, corrections)
+        if slope == 0.0:  # its last move left the statistic exactly as it was (below
+            continue  # what the simulation resolves): the next line takes the round
         x = max(_value(params, group, name), 1e-6)
         new = _bounded(params, group, name,
                        _clip(group, name, _step(x, stat, now[stat], target[stat], slope,

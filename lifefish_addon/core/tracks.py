@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from . import zebrazoom
-from .analysis import circle_polygon, fitted_circle
+from .analysis import border_distance, circle_polygon, fitted_circle
 
 try:  # numpy 2
     from numpy._core import multiarray as _multiarray
@@ -34,6 +34,9 @@ except ImportError:  # numpy 1.x
 
 MAX_GAP_S = 0.25
 MIN_DATA_S = 2.0
+HELD_BL, HELD_SHARE = 0.5, 0.01  # a border holds its tracks: 99% within 0.5 BL of it
+EDGE_BL = 0.5  # a tracked centre keeps half a body inside the glass
+CHUNK = 4096  # points per pass of the border tests
 MAX_FILE_BYTES = 512 * 1024 * 1024
 _NUMPY_GLOBALS = {
     ("numpy.core.multiarray", "_reconstruct"): _multiarray._reconstruct,
@@ -282,9 +285,11 @@ def fill_gaps(position: np.ndarray, fps: float, max_gap_s: float = MAX_GAP_S) ->
 
 
 # ----------------------------------------------------------------------------- load
-def _arena_polygon(arena: Any, border: Any, pos: np.ndarray, source: str) -> np.ndarray:
-    """Arena polygon in file units: the flag's box or circle, else the file's border,
-    else the bbox."""
+def _arena_polygon(arena: Any, border: Any, pos: np.ndarray, unit: float) -> np.ndarray:
+    """Arena polygon in file units: the flag's box or circle, else the file's border
+    where it holds the tracks (``holds``), else the water as the tracks show it: their
+    bounding box grown by EDGE_BL (a border the fish cross is not the water's edge, and
+    a fish's centre keeps half a body from the glass, as a simulated one does)."""
     if arena is not None and len(arena) == 4 and arena[0] == "circle":
         cx, cy, r = (float(v) for v in arena[1:])
         if not (math.isfinite(cx) and math.isfinite(cy) and math.isfinite(r) and r > 0):
@@ -296,11 +301,36 @@ def _arena_polygon(arena: Any, border: Any, pos: np.ndarray, source: str) -> np.
         if not (x1 > x0 and y1 > y0):
             raise TrackError(f"arena {x0:g},{y0:g},{x1:g},{y1:g}: need X0 < X1 and Y0 < Y1")
         return np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]])
-    if border is not None:
-        return np.asarray(border, dtype=float)
     xy = pos[..., :2].reshape(-1, 2)
-    lo, hi = np.nanmin(xy, axis=0), np.nanmax(xy, axis=0)
+    xy = xy[np.isfinite(xy).all(axis=1)]
+    if border is not None and holds(np.asarray(border, dtype=float), xy, unit):
+        return np.asarray(border, dtype=float)
+    lo, hi = xy.min(axis=0) - EDGE_BL * unit, xy.max(axis=0) + EDGE_BL * unit
     return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+
+
+def holds(polygon: np.ndarray, xy: np.ndarray, unit: float = 1.0) -> bool:
+    """Whether at most HELD_SHARE of the points (M, 2) lie more than HELD_BL (``unit``
+    file units per BL) outside the closed polygon (K, 2). In chunks of CHUNK points
+    (the edge tables are M x K), the distance only for the points outside."""
+    if not xy.size:
+        return True
+    far = 0
+    for part in np.array_split(xy, max(1, len(xy) // CHUNK)):
+        out = part[~inside(part, polygon)]
+        far += int(np.count_nonzero(border_distance(out, polygon) > HELD_BL * unit))
+    return far <= HELD_SHARE * len(xy)
+
+
+def inside(xy: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Whether each point (M, 2) is inside the closed polygon (K, 2), by the even-odd
+    rule (a ray to +x crosses its edges an odd number of times)."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    x, y = xy[:, :1], xy[:, 1:2]
+    spans = (a[:, 1] > y) != (b[:, 1] > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        at = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return (np.count_nonzero(spans & (x < at), axis=1) % 2) == 1
 
 
 def _check(pos: np.ndarray, fps: float | None, unit: float | None, source: str) -> None:
@@ -354,7 +384,7 @@ def load_tracks(path: str | Path, *, body_length_m: float, fps: float | None = N
     fps = fps if fps is not None else file_fps
     unit = body_length if body_length is not None else file_bl
     _check(pos, fps, unit, path.name)
-    poly = _arena_polygon(arena, border, pos, path.name)
+    poly = _arena_polygon(arena, border, pos, unit)
     centre = (poly.min(axis=0) + poly.max(axis=0)) / 2.0
     pos = fill_gaps(pos, fps)
     pos[..., :2] -= centre

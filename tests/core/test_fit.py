@@ -121,6 +121,24 @@ def test_the_beat_starts_where_the_bursts_come_regularly(large, tmp_path):
     assert set(fit.BEAT_TOLERANCES) <= beat_stats
 
 
+def test_a_line_whose_last_move_changed_nothing_hands_over():
+    """The burst rate is furthest out and the decision interval its line; once a move
+    of the interval leaves the burst rate exactly as it was (below what the simulation
+    resolves), the next line out, the glide's area on the turn rate, takes the round."""
+    p = load_preset("p4")
+    target = {k: 1.0 for k in fit.STATS}
+    now = dict(target, burst_rate=0.3, turn_rate_median=1.5, contained_share=0.0)
+    q = fit.correct(p, [(p, now)], target)
+    assert q.selection.decision_interval != p.selection.decision_interval
+    assert q.glide.area_w == p.glide.area_w
+    r = fit.correct(q, [(p, now), (q, dict(now))], target)
+    assert r.selection.decision_interval == q.selection.decision_interval
+    assert r.glide.area_w != q.glide.area_w
+    moved = dict(now, burst_rate=0.35)  # a move that did change it keeps the line
+    assert fit.correct(q, [(p, now), (q, moved)], target).selection.decision_interval != (
+        q.selection.decision_interval)
+
+
 def test_pulse_correction_keeps_the_impulse_and_off_parameters_stay_off():
     """Only the skewness is out: the pulse moves and the force with it (F x P kept).
     Only the wall time is out and wall-following is off: the view range moves."""
@@ -165,21 +183,28 @@ def test_a_csv_with_a_circle_arena_is_fitted_in_a_cylinder(tmp_path):
 def test_the_trajectorytools_arenas_are_round_and_fitted_in_a_cylinder_if_they_hold_the_fish(
         name, radius_bl, holds, tmp_path):
     """Both recordings' border polygons (11 and 16 points) are circles to 1%. The 15-fish
-    recording's tracks lie inside theirs: the fit simulates it in a cylinder of that
-    radius. The 8-fish recording's do not (a third of its samples lie over 0.5 BL
-    outside, up to 2.7 BL): that border is not the water's edge, and the fit keeps the
-    box around it."""
+    recording's tracks lie inside theirs: its arena is that circle, and the fit
+    simulates it in a cylinder of that radius. The 8-fish recording's do not (a third of
+    its samples lie over 0.5 BL outside, up to 2.7 BL): that border is not the water's
+    edge, so the arena (for the recording's wall statistics and the fit's tank alike)
+    is the box its tracks fill, grown by half a body."""
     from tests.recordings import recording
 
-    rec = tracks.load_tracks(recording(name, tmp_path), body_length_m=L)
-    cx, cy, r = rec.round_arena()
-    assert r == pytest.approx(radius_bl, rel=0.01) and math.hypot(cx, cy) < 0.02 * r
+    path = recording(name, tmp_path)
+    rec = tracks.load_tracks(path, body_length_m=L)
+    pos, _, unit, border = tracks._npy_tracks(path)
+    circle = analysis.fitted_circle(np.asarray(border, float) / unit)
+    assert circle[2] == pytest.approx(radius_bl, rel=0.01)
     tank = fit.tank_for(rec, 2 * L)
-    assert tank.round == holds and (fit.round_arena(rec) is not None) == holds
+    assert tank.round == holds and (rec.round_arena() is not None) == holds
     if holds:
-        assert tank.radius == pytest.approx(r * L)
+        cx, cy, r = rec.round_arena()
+        assert math.hypot(cx, cy) < 0.02 * r and tank.radius == pytest.approx(r * L)
     else:
-        np.testing.assert_allclose(tank.size[:2], rec.arena_size_m())
+        xy = rec.position[..., :2].reshape(-1, 2)
+        span = np.nanmax(xy, axis=0) - np.nanmin(xy, axis=0) + 2 * tracks.EDGE_BL
+        np.testing.assert_allclose(rec.arena.max(axis=0) - rec.arena.min(axis=0), span)
+        np.testing.assert_allclose(tank.size[:2], span * L)
 
 
 def walk(seconds: float, n_fish: int = 1, seed: int = 0) -> np.ndarray:
@@ -246,7 +271,9 @@ def test_each_round_simulates_the_same_however_long_the_recording(monkeypatch):
 
 def test_a_fit_that_finds_no_better_round_stops_after_stall_rounds(monkeypatch):
     """Rounds whose statistics never beat the first end the fit STALL rounds after it
-    (the model cannot get closer), not after all ROUNDS; a new best restarts the count."""
+    (the model cannot get closer), not after all ROUNDS; a new best restarts the count.
+    (Each round's statistics differ a little, as noisy simulations do: a move that left
+    them exactly as they were would hand its round over instead.)"""
     rec = walk_recording(20, 1)
     target = analysis.topview_metrics(rec.position, rec.fps, rec.arena)
     far = {k: 3.0 * v if v else 1.0 for k, v in target.items()} | {"contained_share": 0.0}
@@ -255,7 +282,7 @@ def test_a_fit_that_finds_no_better_round_stops_after_stall_rounds(monkeypatch):
     def stats(params, rec, seed, **kw):
         calls.append(1)
         better = len(calls) == 10  # round 9 beats round 0 by one statistic
-        out = dict(far)
+        out = {k: v * (1.0 + 1e-6 * len(calls)) for k, v in far.items()}
         if better:
             out["speed_median"] = target["speed_median"]
         return out

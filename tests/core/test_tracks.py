@@ -158,7 +158,8 @@ def test_time_column_several_tracks_and_3d(tmp_path):
 def test_arena_flag_overrides_the_bounding_box(tmp_path):
     path = write_csv(tmp_path / "a.csv", line_rows())
     box = tracks.load_tracks(path, body_length_m=BLM, fps=25, body_length=0.5)
-    assert np.ptp(box.arena[:, 0]) == pytest.approx(99 / 25 / 0.5)
+    # the tracks' bounding box grown by half a body each side (EDGE_BL)
+    assert np.ptp(box.arena[:, 0]) == pytest.approx(99 / 25 / 0.5 + 2 * tracks.EDGE_BL)
     flag = tracks.load_tracks(path, body_length_m=BLM, fps=25, body_length=0.5,
                               arena=(-1, -1, 9, 3))
     np.testing.assert_allclose(np.ptp(flag.arena, axis=0), [20.0, 8.0])
@@ -171,8 +172,10 @@ def test_arena_flag_overrides_the_bounding_box(tmp_path):
 def test_trajectorytools_recordings_are_read(tmp_path):
     small = tracks.load_tracks(recording(SMALL, tmp_path), body_length_m=BLM)
     assert small.position.shape == (508, 8, 2) and small.fps == 28.0
-    assert small.unit_per_bl == 58.0 and small.arena.shape == (11, 2)  # the file's border
-    assert 12 < np.ptp(small.arena[:, 0]) < 15  # a round arena about 14 BL across
+    # the file's border (a circle about 14 BL across) does not hold the tracks: the arena
+    # is the box they fill, grown by half a body
+    assert small.unit_per_bl == 58.0 and small.arena.shape == (4, 2)
+    assert 14 < np.ptp(small.arena[:, 0]) < 15 and 11 < np.ptp(small.arena[:, 1]) < 12
     large = tracks.load_tracks(recording(LARGE, tmp_path), body_length_m=BLM)
     assert large.position.shape == (1000, 15, 2) and large.fps == 32.0
     m = analysis.topview_metrics(large.position, large.fps, large.arena)
@@ -180,8 +183,9 @@ def test_trajectorytools_recordings_are_read(tmp_path):
     assert m["speed_cv"] == pytest.approx(0.55, abs=0.01)
     assert m["accel_kurtosis"] == pytest.approx(8.0, abs=0.1)
     assert m["spectrum_slope"] == pytest.approx(-3.6, abs=0.05)
-    assert m["wall_share"] < 0.01 and analysis.topview_metrics(
-        small.position, small.fps, small.arena)["wall_share"] > 0.4
+    assert large.arena.shape == (16, 2) and m["wall_share"] < 0.01  # its own border
+    assert analysis.topview_metrics(small.position, small.fps,
+                                    small.arena)["wall_share"] > 0.25
     with pytest.raises(tracks.TrackError, match="give --fps"):
         tracks.load_tracks(recording(PLAIN, tmp_path), body_length_m=BLM)
     plain = tracks.load_tracks(tmp_path / PLAIN, body_length_m=BLM, fps=30, body_length=1)
@@ -215,3 +219,25 @@ def test_analyze_a_recording_without_matplotlib(tmp_path, capsys, monkeypatch):
     assert not list((tmp_path / "a").glob("*.png"))
     m = json.loads((tmp_path / "a" / "metrics.json").read_text())
     assert m["source"] == "recording" and m["topview"]["speed_median"] > 0
+
+
+def test_a_border_the_fish_cross_is_not_the_arena(tmp_path):
+    """A file's border is the arena where it holds the tracks (99% within 0.5 BL of its
+    inside); a border the fish swim across is replaced by the water the tracks show,
+    their bounding box grown by half a body, so the recording's wall statistics and the
+    fit's tank read the same glass."""
+    xy = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 2.0], [0.0, 2.0]])
+    square = np.array([[-1.0, -1.0], [5.0, -1.0], [5.0, 3.0], [-1.0, 3.0]])
+    assert tracks.inside(xy + 0.5, square).all() and not tracks.inside(xy * 3, square)[1:].any()
+    assert tracks.holds(square, xy) and tracks.holds(square, xy * 1.1)  # 0.4 BL out
+    assert not tracks.holds(square, xy * 2.0)
+    ring = analysis.circle_polygon(0.0, 0.0, 3.0)
+    assert tracks.inside(np.array([[0.0, 0.0], [2.9, 0.0]]), ring).all()
+    assert not tracks.inside(np.array([[3.1, 0.0], [0.0, -3.1]]), ring).any()
+    pos = np.zeros((3, 1, 2))
+    pos[:, 0] = [[0.0, 0.0], [4.0, 2.0], [8.0, 0.0]]  # two of three beyond the square
+    kept = tracks._arena_polygon(None, square, pos[:2], 1.0)
+    np.testing.assert_allclose(kept, square)
+    grown = tracks._arena_polygon(None, square, pos, 2.0)  # 2 file units per BL
+    np.testing.assert_allclose(grown.min(axis=0), [-1.0, -1.0])
+    np.testing.assert_allclose(grown.max(axis=0), [9.0, 3.0])
