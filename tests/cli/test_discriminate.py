@@ -20,7 +20,9 @@ def _sample(x: np.ndarray, n_fish: int) -> discriminate.Sample:
 
 def test_without_sklearn_compare_discriminate_says_how_to_install(monkeypatch, tmp_path,
                                                                    capsys):
-    monkeypatch.setitem(sys.modules, "sklearn", None)  # import sklearn raises ImportError
+    # import sklearn raises ImportError, also where an earlier test imported its parts
+    for name in ["sklearn"] + [m for m in sys.modules if m.startswith("sklearn.")]:
+        monkeypatch.setitem(sys.modules, name, None)
     code = cli.main(["compare", str(tmp_path / "any.npy"), "--discriminate",
                      "--out", str(tmp_path / "out")])
     err = capsys.readouterr().err.strip()

@@ -6,9 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lifefish_addon import discriminate
 from lifefish_addon.core import analysis, fit, tracks
 from lifefish_addon.core.params import load_preset
 from tests.judge import REACHABLE, SEEDS, reached_by_most
+from tests.optional import require
 from tests.recordings import LARGE, SMALL, recording
 
 BLM = 0.035
@@ -16,13 +18,13 @@ BLM = 0.035
 
 def _halves(rec: tracks.Recording) -> dict:
     """Fit the first half with each of SEEDS, simulate each fitted preset (seed + 1)
-    against the second half: the simulated statistics per seed, the second half's and
-    the first half's own."""
+    against the second half: the fitted presets, the simulated statistics per seed, the
+    second half, its statistics and the first half's own."""
     half = rec.duration_s / 2
     first, second = rec.window(0, half), rec.window(half, rec.duration_s)
-    sims = [fit.simulated_stats(fit.fit(first, load_preset("sapphire_devil"), seed=s).params,
-                                second, seed=s + 1) for s in SEEDS]
-    return {"sims": sims,
+    fitted = [fit.fit(first, load_preset("sapphire_devil"), seed=s).params for s in SEEDS]
+    sims = [fit.simulated_stats(p, second, seed=s + 1) for p, s in zip(fitted, SEEDS)]
+    return {"sims": sims, "fitted": fitted, "second": second,
             "ref": analysis.topview_metrics(second.position, second.fps, second.arena),
             "own": analysis.topview_metrics(first.position, first.fps, first.arena)}
 
@@ -79,3 +81,27 @@ def test_fit_reaches_burst_and_coast_on_the_held_out_half(halves):
 @pytest.mark.slow
 def test_fit_reaches_the_zebrafish_turn_rate_off_the_walls(halves):
     assert _within_mostly(halves[LARGE], "turn_rate_median")
+
+
+# Issue 18's blind test on the held-out half, the command's "raw" row (compare
+# --discriminate --span): 0.912 before the beat, 0.782 with it, about 0.68 with the
+# coast's power (R5) and the fit run until it stalls (docs/REAL_FISH.md). The bound
+# guards that progress; the issue's target (the halves' 0.62 + 0.05) is not yet met.
+BLIND_HELD_OUT = 0.75
+
+
+@pytest.mark.slow
+def test_the_held_out_fits_are_harder_to_tell_from_the_second_half(halves):
+    """A classifier trained on 4 s windows (grouped by fish) tells the second half's
+    real fish from each seed's fitted preset simulated like them: under BLIND_HELD_OUT
+    balanced accuracy on the mean of the three seeds, every seed under 0.85."""
+    require("sklearn", "scikit-learn")
+    h = halves[LARGE]
+    second = h["second"]
+    real = discriminate.sample(second.position, second.fps, second.arena, 4.0, 1.0)
+    got = []
+    for p, s in zip(h["fitted"], SEEDS):
+        pos, arena = discriminate.simulate_like(second, p, s)
+        sim = discriminate.sample(pos, second.fps, arena, 4.0, 1.0)
+        got.append(discriminate.classify(real, sim, seed=s)["balanced_accuracy"]["mean"])
+    assert np.mean(got) < BLIND_HELD_OUT and max(got) < 0.85, got

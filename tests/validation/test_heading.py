@@ -18,8 +18,9 @@ def test_pushed_fish_swim_head_first_99_percent_of_the_time(preset, n, size):
 
 ZEBRAFISH_45 = pytest.mark.xfail(
     strict=True, reason="issue 19: the fitted zebrafish (bursts in thrust pulses, 15 "
-    "fish in a 50 cm box) still has frames past 45 degrees: 5 in a minute, up to 87, "
-    "beating (issue 18's refit), 2-7 a minute, up to 119, before it: a pulse (R3) swings "
+    "fish in a 50 cm box) still has frames past 45 degrees: 2 in a minute, up to 133, "
+    "with the coast's power (R5); 5, up to 87, beating before it; 2-7 a minute, up to "
+    "119, before the beat: a pulse (R3) swings "
     "the head several degrees a step and sweeps it into a neighbour (T1 settles "
     "continuous thrust only)")
 
