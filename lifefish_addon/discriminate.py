@@ -187,18 +187,17 @@ def classify(a: Sample, b: Sample, *, same_fish: bool = False, seed: int = 0,
 
 def simulate_like(rec: Recording, params, seed: int) -> tuple[np.ndarray, np.ndarray]:
     """``params`` simulated as many fish and as long as ``rec``, at its frame rate, in
-    a box the arena's size (``fit.tank_for``, as the fit does), after WARMUP_S left out
-    (the start from rest); top-view BL and arena."""
-    from .core.fit import tank_for
+    a tank of the arena's shape and size (``fit.tank_for``) from the fit's starts
+    (``fit.start_positions``), after WARMUP_S left out (the start from rest); top-view
+    BL and arena."""
+    from .core.fit import start_positions, tank_for
     from .core.simulate import SimConfig, simulate
 
     n = rec.position.shape[1]
     tank = tank_for(rec, params.senses.view_range)
     skip = int(round(WARMUP_S * rec.fps))
     cfg = SimConfig(tank=tank, fps=rec.fps, n_frames=rec.position.shape[0] + skip, seed=seed)
-    start = np.random.default_rng(seed).uniform(-0.8, 0.8, (n, 3))
-    start *= tank.size / 2 - params.fin.body_length
-    start[:, 2] = 0.0
+    start = start_positions(tank, n, seed, params.fin.body_length, level=True)
     res = simulate([params] * n, cfg, initial_position=start)
     pos, arena = analysis.simulation_topview({"position": res.position,
                                               "tank_matrix": res.tank_matrix,

@@ -523,6 +523,22 @@ def tank_for(rec: Recording, view_range: float = 0.0) -> Tank:
     return Tank(np.eye(4), np.array([w, h, depth]))
 
 
+def start_positions(tank: Tank, n: int, seed: int, body_length: float,
+                    level: bool) -> np.ndarray:
+    """Start positions (n, 3) of a simulation in ``tank``: drawn within 0.8 of its
+    half-size less a body length, the square of draws mapped onto the disc of a round
+    tank (radius by radius); ``level``: at mid-depth (a top view: the floor stays out
+    of view)."""
+    start = np.random.default_rng(seed).uniform(-0.8, 0.8, (n, 3))
+    if tank.round:
+        start[:, :2] *= (np.abs(start[:, :2]).max(axis=1)
+                         / np.maximum(np.hypot(start[:, 0], start[:, 1]), 1e-12))[:, None]
+    start *= tank.size / 2 - body_length
+    if level:
+        start[:, 2] = 0.0
+    return start
+
+
 def simulated_stats(params: FishParams, rec: Recording, seed: int, n_fish: int | None = None,
                     seconds: float | None = None) -> dict[str, float]:
     """Top-view metrics of ``params`` simulated in the recording's arena at its frame
@@ -532,13 +548,8 @@ def simulated_stats(params: FishParams, rec: Recording, seed: int, n_fish: int |
     secs = seconds or SIM_S
     tank = tank_for(rec, params.senses.view_range)
     cfg = SimConfig(tank=tank, fps=rec.fps, n_frames=int(secs * rec.fps) + 1, seed=seed)
-    start = np.random.default_rng(seed).uniform(-0.8, 0.8, (n, 3))
-    if tank.round:  # the square of draws onto the disc, radius by radius
-        start[:, :2] *= (np.abs(start[:, :2]).max(axis=1)
-                         / np.maximum(np.hypot(start[:, 0], start[:, 1]), 1e-12))[:, None]
-    start *= tank.size / 2 - params.fin.body_length
-    if rec.position.shape[-1] == 2:  # mid-depth: the floor stays out of view
-        start[:, 2] = 0.0
+    start = start_positions(tank, n, seed, params.fin.body_length,
+                            level=rec.position.shape[-1] == 2)
     res = simulate([params] * n, cfg, initial_position=start)
     data = {"position": res.position, "tank_matrix": res.tank_matrix,
             "tank_size": res.tank_size, "body_length": res.body_length}

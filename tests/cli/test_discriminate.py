@@ -105,3 +105,32 @@ def test_a_side_without_windows_is_refused_in_one_line_and_the_halves_row_says_s
     assert "too few windows" in rows[discriminate.HALVES_ROW]["raw"]["skipped"]
     assert rows[discriminate.WALK_ROW]["raw"]["balanced_accuracy"]["mean"] > 0.6
     assert "not made: too few windows" in discriminate.table_markdown(result)
+
+
+def test_the_blind_tests_simulation_starts_every_fish_in_a_round_arena(tmp_path):
+    """``simulate_like`` in a round arena, for seeds whose square of draws puts fish
+    past the edge (its starts were once drawn in the square: ``compare --discriminate
+    --seed 4`` on the 15 zebrafish stopped with "fish 4 starts outside the tank"):
+    every fish starts, and swims, in the disc."""
+    from lifefish_addon.core.params import load_preset
+
+    rng = np.random.default_rng(0)
+    n_fish, n_t = 12, 50
+    a = np.cumsum(rng.normal(0, 0.1, (n_t, n_fish)), axis=0)
+    x, y = 0.1 * np.cos(a), 0.1 * np.sin(a)
+    csv = tmp_path / "round.csv"
+    csv.write_text("track,time,x,y\n" + "".join(
+        f"{k},{i / 25},{x[i, k]},{y[i, k]}\n" for k in range(n_fish) for i in range(n_t)))
+    radius, bl = 1.0, 0.035  # m: 28.6 BL, about the 15 zebrafish's arena
+    rec = tracks.load_tracks(csv, body_length_m=bl, body_length=bl,
+                             arena=("circle", 0.0, 0.0, radius))
+    params = load_preset("zebrafish")
+    past = radius / (radius - bl)  # a square draw this far out starts past the edge
+    square = [s for s in range(60) if np.any(np.hypot(*np.random.default_rng(s).uniform(
+        -0.8, 0.8, (n_fish, 3))[:, :2].T) > past)]
+    assert len(square) >= 2
+    for seed in square[:2]:
+        pos, arena = discriminate.simulate_like(rec, params, seed)
+        assert pos.shape == (n_t, n_fish, 2)
+        # the centres keep to the glass within a tenth of a body (the hard constraint)
+        assert np.nanmax(np.hypot(pos[..., 0], pos[..., 1])) < radius / bl + 0.1

@@ -177,6 +177,23 @@ def test_a_csv_with_a_circle_arena_is_fitted_in_a_cylinder(tmp_path):
     assert not fit.tank_for(tracks.load_tracks(csv, body_length_m=0.035)).round  # bbox
 
 
+def test_start_positions_lie_inside_a_round_tank_and_a_box():
+    """The simulations' starts (the fit's and the blind test's): within 0.8 of the
+    half-size less a body, on the disc of a round tank (a square of draws would put about
+    3% of them past its edge), level for a top view."""
+    from lifefish_addon.core.world import Tank
+
+    round_tank = Tank.cylinder(np.eye(4), 0.25, 0.3)
+    box = Tank(np.eye(4), np.array([0.5, 0.3, 0.3]))
+    for seed in range(20):
+        p = fit.start_positions(round_tank, 16, seed, BL, level=True)
+        assert np.all(np.hypot(p[:, 0], p[:, 1]) <= 0.8 * (0.25 - BL) + 1e-12)
+        assert np.all(p[:, 2] == 0.0)
+        q = fit.start_positions(box, 16, seed, BL, level=False)
+        assert np.all(np.abs(q) <= 0.8 * (box.size / 2 - BL) + 1e-12)
+        assert np.ptp(q[:, 2]) > 0
+
+
 @pytest.mark.parametrize("name, radius_bl, holds", [
     ("test_trajectories_idtrackerai_with_border.npy", 6.9, False),
     ("trajectories_with_points.npy", 28.4, True)])
