@@ -229,8 +229,9 @@ def _discriminate(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    if not args.discriminate and (args.simulate or args.span):
-        raise CliError("--simulate and --span belong to the blind test: add --discriminate")
+    if not args.discriminate and (args.simulate or args.span or args.repeats != 1):
+        raise CliError("--simulate, --span and --repeats belong to the blind test: add "
+                       "--discriminate")
     if args.discriminate and len(args.inputs) == 1:
         return _discriminate(args)
     if len(args.inputs) < 2:

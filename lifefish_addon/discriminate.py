@@ -11,13 +11,15 @@ by permutation importance (AUC drop on the test folds) with each feature's own A
 Reference rows: the recording's first half against its second (the floor: what real
 fish differ by) and a correlated random walk with the recording's speeds (the power).
 LifeFish and the walk are judged as simulated ("raw") and as the tracker would have seen
-them ("observed", ``core.observation``). scikit-learn is an optional extra of the command
-line, imported here only; the add-on never needs it.
+them ("observed", ``core.observation``). A preset simulated ``--repeats`` times is one row,
+its figures the mean and sd over the simulations. scikit-learn is an optional extra of the
+command line, imported here only; the add-on never needs it.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -234,6 +236,29 @@ def _judge(part: Recording, cand: Candidate, real: Sample, settings: dict[str, A
             "observed": classify(real, obs, seed=seed, names=names)}
 
 
+def merged(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Consecutive rows of one label (a preset's ``--repeats`` simulations) as one: its
+    balanced accuracy and AUC the mean and sd over the runs of their means over the
+    folds (one simulation's figure varies by a few hundredths with its seed), its
+    features and windows the first run's."""
+    out = []
+    for _, group in itertools.groupby(rows, key=lambda r: r["row"]):
+        group = list(group)
+        if len(group) == 1:
+            out.append(group[0])
+            continue
+        row = dict(group[0], runs=len(group), noise_sd_added_bl=float(
+            np.mean([g["noise_sd_added_bl"] for g in group])))
+        for kind in ("raw", "observed"):
+            row[kind] = dict(group[0][kind])
+            for figure in ("balanced_accuracy", "auc"):
+                means = np.array([g[kind][figure]["mean"] for g in group])
+                row[kind][figure] = {"mean": float(means.mean()), "sd": float(means.std()),
+                                     "runs": means}
+        out.append(row)
+    return out
+
+
 def blind_test(rec: Recording, candidates: list[Candidate], *, span: tuple | None = None,
                window_s: float = windows.WINDOW_S, stride_s: float | None = None,
                seed: int = 0, wall: bool = True) -> dict[str, Any]:
@@ -244,7 +269,7 @@ def blind_test(rec: Recording, candidates: list[Candidate], *, span: tuple | Non
     names = tuple(n for n in windows.FEATURES if wall or n not in windows.WALL_FEATURES)
     settings = {"window_s": window_s, "stride_s": stride_s, "names": names}
     real = sample(part.position, part.fps, part.arena, window_s, stride_s, names)
-    rows = [_judge(part, c, real, settings, seed) for c in candidates]
+    rows = merged([_judge(part, c, real, settings, seed) for c in candidates])
     half = rec.duration_s / 2.0
     first, second = rec.window(0.0, half), rec.window(half, rec.duration_s)
     try:
@@ -270,7 +295,8 @@ def blind_test(rec: Recording, candidates: list[Candidate], *, span: tuple | Non
 
 def _pm(d: dict[str, float]) -> str:
     m, s = d["mean"], d["sd"]
-    return "n/a" if not math.isfinite(m) else f"{m:.3f} ± {s:.3f}"
+    runs = f" ({len(d['runs'])} runs)" if "runs" in d else ""
+    return "n/a" if not math.isfinite(m) else f"{m:.3f} ± {s:.3f}{runs}"
 
 
 def _features_cell(result: dict[str, Any]) -> str:
@@ -287,7 +313,8 @@ def table_markdown(result: dict[str, Any]) -> str:
     lines = [f"Blind test of {result['recording']}, {result['span_s'][0]:.1f}-"
              f"{result['span_s'][1]:.1f} s: {result['window_s']:g} s windows every "
              f"{result['stride_s']:g} s at {result['rate_hz']:g} fps, {result['folds']} folds "
-             f"grouped by fish; tracker noise {result['noise_sd_bl']:.4f} BL", "",
+             f"grouped by fish (± sd over the folds; over the simulations where a row "
+             f"has runs); tracker noise {result['noise_sd_bl']:.4f} BL", "",
              "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in result["rows"]:
         if "skipped" in r["raw"]:
@@ -322,6 +349,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --discriminate: leave the wall-distance features out")
     p.add_argument("--seed", type=int, default=0,
                    help="with --discriminate: seed of the simulations and folds")
+    p.add_argument("--repeats", type=int, default=1,
+                   help="with --discriminate: simulations of each --simulate preset "
+                        "(seeds SEED to SEED+N-1), judged each; its row gives their mean "
+                        "and sd")
 
 
 def _span(text: str | None, rec: Recording) -> tuple[float, float] | None:
@@ -339,7 +370,8 @@ def _span(text: str | None, rec: Recording) -> tuple[float, float] | None:
 
 def candidates(args, rec: Recording, part: Recording, default: str) -> list[Candidate]:
     """The .npz inputs (resampled to the recording's frame rate) and the --simulate
-    presets, simulated like ``part``; the default preset when neither is given."""
+    presets, each simulated like ``part`` --repeats times; the default preset when
+    neither is given."""
     from .core.params import load_preset
 
     out = []
@@ -352,8 +384,9 @@ def candidates(args, rec: Recording, part: Recording, default: str) -> list[Cand
                              pos, arena))
     for name in args.simulate or ([] if out else [default]):
         params = load_preset(name)
-        pos, arena = simulate_like(part, params, args.seed)
-        out.append(Candidate(f"LifeFish ({params.name or name})", pos, arena))
+        for run in range(args.repeats):
+            pos, arena = simulate_like(part, params, args.seed + run)
+            out.append(Candidate(f"LifeFish ({params.name or name})", pos, arena))
     return out
 
 
@@ -369,6 +402,9 @@ def run(args, track_kwargs: dict[str, Any], default: str) -> dict[str, Any]:
                          f"ZebraZoom .txt) among the inputs, got {len(recs)}")
     if not (args.window_s > 0 and args.stride_s > 0):
         raise ValueError("--window-s and --stride-s: must be positive seconds")
+    if args.repeats < 1:
+        raise ValueError(f"--repeats {args.repeats}: must be at least 1 (simulations of "
+                         "each preset)")
     rec = load_tracks(recs[0], **track_kwargs)
     span = _span(args.span, rec)
     part = rec.window(*span) if span else rec

@@ -44,6 +44,46 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys):
                      "--out", str(tmp_path / "out")])
     assert code == 2
     assert "exactly one recording" in capsys.readouterr().err
+    rec = tmp_path / "r.csv"
+    rec.write_text("track,frame,x,y\n1,0,0,0\n")
+    for flags, says in ((["--repeats", "0"], "--repeats 0: must be at least 1"),
+                        (["--repeats", "2", "--window-s", "0"], "must be positive")):
+        code = cli.main(["compare", str(rec), "--discriminate", *flags,
+                         "--out", str(tmp_path / "out")])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and len(err.splitlines()) == 1 and says in err, err
+    assert cli.main(["compare", "a.npz", "b.npz", "--repeats", "3",
+                     "--out", str(tmp_path / "out")]) == 2
+    assert "add --discriminate" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_repeated_simulations_are_one_row_with_their_mean_and_spread():
+    """--repeats: consecutive rows of one label are merged, their figures the mean and sd
+    of the runs' means over the folds; other rows stay as they were."""
+    require("sklearn", "scikit-learn")
+    rng = np.random.default_rng(2)
+    n, f = 60, len(windows.FEATURES)
+    real = _sample(rng.normal(0.0, 1.0, (n, f)), 10)
+    runs = []
+    for shift in (1.0, 2.0):
+        x = rng.normal(0.0, 1.0, (n, f))
+        x[:, 0] += shift
+        got = discriminate.classify(real, _sample(x, 10))
+        runs.append({"row": "LifeFish (p)", "noise_sd_added_bl": shift / 100,
+                     "raw": got, "observed": got})
+    other = dict(runs[0], row=discriminate.WALK_ROW)
+    rows = discriminate.merged(runs + [other])
+    assert [r["row"] for r in rows] == ["LifeFish (p)", discriminate.WALK_ROW]
+    one, means = rows[0], [r["raw"]["balanced_accuracy"]["mean"] for r in runs]
+    assert one["runs"] == 2 and one["noise_sd_added_bl"] == pytest.approx(0.015)
+    assert one["raw"]["balanced_accuracy"]["mean"] == pytest.approx(np.mean(means))
+    assert one["raw"]["balanced_accuracy"]["sd"] == pytest.approx(np.std(means))
+    assert rows[1] is other and "runs" not in rows[1]
+    table = discriminate.table_markdown({
+        "recording": "r", "span_s": [0, 1], "window_s": 4.0, "stride_s": 1.0,
+        "rate_hz": 25.0, "folds": 5, "noise_sd_bl": 0.01, "rows": rows})
+    assert table.count("(2 runs)") == 4  # accuracy and AUC, raw and observed
 
 
 def test_classifier_tells_different_windows_apart_and_not_alike_ones():

@@ -51,20 +51,23 @@ def test_power_a_random_walk_is_caught_and_real_halves_are_not(large):
 
 @pytest.mark.slow
 def test_compare_discriminate_writes_the_table(tmp_path, capsys):
-    """The command end to end on the 8-fish recording: LifeFish (zebrafish) judged on the
-    second half, the two reference rows, raw and observed."""
+    """The command end to end on the 8-fish recording: LifeFish (zebrafish, simulated
+    twice) judged on the second half, the two reference rows, raw and observed."""
     require("sklearn", "scikit-learn")
     path = recording(SMALL, tmp_path)
     rec = tracks.load_tracks(path, body_length_m=BLM)
     span = f"{rec.duration_s / 2:.3f},{rec.duration_s:.3f}"
     out = tmp_path / "blind"
     assert cli.main(["compare", str(path), "--discriminate", "--body-length-m", str(BLM),
-                     "--span", span, "--out", str(out)]) == 0
+                     "--span", span, "--repeats", "2", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     result = json.loads((out / "blind.json").read_text())
     rows = [r["row"] for r in result["rows"]]
     assert rows == ["LifeFish (zebrafish)", discriminate.HALVES_ROW, discriminate.WALK_ROW]
     assert all(r in printed for r in rows) and (out / "blind.md").is_file()
+    lifefish = result["rows"][0]  # two simulations (seeds 0 and 1), one row
+    assert lifefish["runs"] == 2 and len(lifefish["raw"]["auc"]["runs"]) == 2
+    assert "(2 runs)" in printed
     for r in result["rows"]:
         for kind in ("raw", "observed"):
             assert 0.0 <= r[kind]["balanced_accuracy"]["mean"] <= 1.0
