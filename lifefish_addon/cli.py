@@ -265,7 +265,7 @@ def cmd_fit(args) -> int:
 
     from .core.fit import fit, table
     from .core.params import save_preset
-    from .core.tracks import TrackError, load_tracks
+    from .core.tracks import JUMP_RATIO, TrackError, load_tracks
 
     folder = os.path.dirname(os.path.abspath(args.out))
     if not os.path.isdir(folder):
@@ -277,6 +277,9 @@ def cmd_fit(args) -> int:
         rec = load_tracks(args.tracks, **_track_kwargs(args))
     except (TrackError, OSError) as e:
         raise CliError(str(e)) from None
+    if rec.jumps:
+        print(f"lifefish: {rec.jumps} tracking jump(s) blanked (a step over "
+              f"{JUMP_RATIO:g}x both its neighbours: the tracker lost the fish)")
     name = args.name or os.path.splitext(os.path.basename(args.out))[0]
     try:
         result = fit(rec, base, seed=args.seed, rounds=args.rounds, name=name,

@@ -5,7 +5,8 @@ Paper frame to body frame: its force components map as forward = z, up = y, righ
 The force direction is (theta, phi) about 90 degrees (eqs. 3-4): theta = 90 + posture
 bias + R(a_theta) + aim, phi = 90 + R(a_phi) + aim, each within 90 +- 89 degrees.
 
-Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``); a
+Beyond the paper: no step's torque carries a turn past its aim (T1, ``settle``) and the
+aim's lead steers back past zero by a share only (T4, ``aim``); a
 pulse's turn comes first and settles in the coast (T2-T3, ``envelope``, ``straighten``),
 its coast decays exponentially (R4, ``drag``) or flattens as it slows (R5,
 ``coast_shape``) and its force varies from burst to burst
@@ -88,6 +89,8 @@ class Actuator:
         self.lead2, self.steer2 = _full(P.senses.steer_lead, (2, n)), _full(P.senses.max_steer,
                                                                          (2, n))
         self.neg_steer2 = -self.steer2
+        self.counter2 = _full(P.senses.counter_steer, (2, n))  # T4
+        self.counter_on = bool(np.any(self.counter2 < 1.0))
         self.bvw = np.zeros((2, n))  # this module's drag factors (translation, rotation) dt
         self.g_speed, self.g_pitch, self.g_yaw = np.zeros(n), np.zeros(n), np.zeros(n)
         self.d_speed, self.d_w = np.zeros(n), np.zeros((2, n))  # this step's force's change
@@ -223,7 +226,8 @@ class Actuator:
         """Shift phi and theta toward a world direction (3, n), ``share`` of the error.
 
         The error (in the body frame) is reduced by the turn rate times the steer lead to
-        damp overshoot, and held within the max steer angle.
+        damp overshoot (past 0, steering back, by the counter-steer share of it: T4),
+        and held within the max steer angle.
         """
         mul, add, sub = np.multiply, np.add, np.subtract
         h, ta, d_fwd, d_left, d_up, err = (self.h, self.ta, self.d_fwd, self.d_left,
@@ -247,6 +251,10 @@ class Actuator:
         arctan2(d_up, ta, out=self.err_pitch)
         mul(s.w, self.lead2, out=self.tmp2)
         sub(err, self.tmp2, out=err)
+        if self.counter_on:  # T4: where the lead flips the error, the counter-steer
+            add(err, self.tmp2, out=self.tmp2)  # share of it (0: the fish stops steering)
+            mul(self.tmp2, err, out=self.tmp2)
+            mul(err, self.counter2, out=err, where=self.tmp2 < 0.0)
         maximum(err, self.neg_steer2, out=err)
         minimum(err, self.steer2, out=err)
         mul(err, share, out=err)

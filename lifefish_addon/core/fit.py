@@ -70,10 +70,13 @@ MIN_JITTER = 0.02  # rad/s: the smallest refined jitter (below it the model's ow
 JITTER_P10 = 0.12566  # 10th percentile of |z|, z standard normal (the jitter's start)
 WALL_BRAKE_S = 0.8  # glass brake of a wall-follower whose base preset has none
 REST_ON = 0.15  # share of samples at rest (analysis.REST_BL_S) that switches B1 on
-BEAT_CV = 0.6  # bursts spaced more regularly than this (burst_interval_cv; 1 at random)
+BEAT_CV = 0.75  # bursts spaced more regularly than this (burst_interval_cv; 1 at random;
+# the 8 zebrafish 0.70, their first half 0.63, their second 1.0)
 # are a beat: the beat's start rule (B2-B3, R4, T2-T3) replaces the labelled chain
 BEAT_ACCELERATE = 0.9  # a beating fish's chain: this share of each row to accelerate
 BEAT_FORCE_CV = 0.3  # the burst variety's start (B3), refined on the kurtosis
+BEAT_COUNTER_STEER = 0.0  # T4: a beating fish's lead stops its steer, never reverses it
+# (a quick pulsing fish steered back every step at the glass and dithered there)
 
 # statistic -> (kind, tolerance): "rel" |s/r - 1|, "abs" |s - r|, "kurt" ratio of k + 3.
 TOLERANCES: dict[str, tuple[str, float]] = {
@@ -361,8 +364,9 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     see the glass from as far as a fast burst (the speed's 90th percentile) carries
     them, pulse and coast (at least WALL_VIEW_BL: else the glass brake, H4, cuts the
     bursts short near it); the turn leads by half the pulse (T2) and settles over half
-    the coast window (T3); the burst variety (B3) starts at BEAT_FORCE_CV. Off
-    otherwise: the six at 0, whatever the base's."""
+    the coast window (T3); the burst variety (B3) starts at BEAT_FORCE_CV; the lead
+    only stops a steer (T4, BEAT_COUNTER_STEER). Off otherwise: the six at 0, whatever
+    the base's, and the counter-steer whole (1)."""
     sel, acc, u = d["selection"], d["accelerate"], kin["speed"]
     m = analysis.burst_metrics(u, kin["turn_rate"], fs)
     cv, rate = m["burst_interval_cv"], m["burst_rate"]
@@ -370,6 +374,7 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     sel["interval_cv"] = 0.0
     for name in ("coast_time", "coast_power", "turn_lead", "turn_settle", "force_cv"):
         acc[name] = 0.0
+    d["senses"]["counter_steer"] = 1.0
     if not (acc["pulse_time"] > 0 and cv < BEAT_CV and rate > 0
             and math.isfinite(coast) and math.isfinite(rise)):
         return
@@ -391,6 +396,7 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     acc["turn_lead"] = _clip("accelerate", "turn_lead", pulse / 2.0)
     acc["turn_settle"] = _clip("accelerate", "turn_settle", analysis.BURST_COAST_S / 2.0)
     acc["force_cv"] = BEAT_FORCE_CV
+    d["senses"]["counter_steer"] = BEAT_COUNTER_STEER
 
 
 def _beat_row(row: list[float]) -> list[float]:

@@ -181,6 +181,11 @@ class Senses(_Group):
     steer_lead: float = p(0.25, 0.0, 5.0, "s", "Steer Lead",
                           "Aim correction for the current turn rate (time the fish looks "
                           "ahead); damps overshoot when aiming at a target")
+    counter_steer: float = p(1.0, 0.0, 1.0, "", "Counter-Steer",
+                             "T4: share of the steer lead's correction that may turn the "
+                             "steer past zero, steering back against the current turn (1: "
+                             "all of it; 0: the lead only stops the steer, so a quick fish "
+                             "does not dither at the glass; beating fits use 0)")
     eat_distance: float = p(0.015, 0.0, 1.0, "m", "Eat Distance",
                             "Food closer than this to the fish's head is eaten (its snap reach)")
 

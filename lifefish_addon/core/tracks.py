@@ -9,7 +9,9 @@ or nested dicts of those. Anything else is refused with one line (``TrackError``
 A recording becomes a ``Recording``: positions (T, N, 2 or 3) in body lengths (BL) on a
 regular frame grid, NaN where a fish is not tracked, the arena border as a polygon in
 BL, centred on the arena. Gaps up to ``MAX_GAP_S`` are interpolated; longer ones stay
-NaN, so every statistic treats them as breaks in the track (nothing is invented).
+NaN, so every statistic treats them as breaks in the track (nothing is invented). A
+tracking jump (``blank_jumps``: one step far longer than both its neighbours) is blanked
+to a break as well.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ except ImportError:  # numpy 1.x
     from numpy.core import multiarray as _multiarray
 
 MAX_GAP_S = 0.25
+JUMP_RATIO = 4.0  # a step this many times longer than both its neighbours ...
+JUMP_PERCENTILE = 99.0  # ... and longer than this percentile of all steps is a jump
 MIN_DATA_S = 2.0
 HELD_BL, HELD_SHARE = 0.5, 0.01  # a border holds its tracks: 99% within 0.5 BL of it
 EDGE_BL = 0.5  # a tracked centre keeps half a body inside the glass
@@ -67,6 +71,7 @@ class Recording:
     body_length_m: float
     unit_per_bl: float
     source: str
+    jumps: int = 0  # tracking jumps blanked on loading (``blank_jumps``)
 
     @property
     def duration_s(self) -> float:
@@ -85,7 +90,7 @@ class Recording:
         """The frames from ``start_s`` up to ``stop_s`` (same arena and units)."""
         a, b = int(round(start_s * self.fps)), int(round(stop_s * self.fps))
         return Recording(self.position[a:b].copy(), self.fps, self.arena,
-                         self.body_length_m, self.unit_per_bl, self.source)
+                         self.body_length_m, self.unit_per_bl, self.source, self.jumps)
 
 
 # ------------------------------------------------------------------ restricted npy
@@ -284,6 +289,32 @@ def fill_gaps(position: np.ndarray, fps: float, max_gap_s: float = MAX_GAP_S) ->
     return pos
 
 
+def blank_jumps(position: np.ndarray) -> tuple[np.ndarray, int]:
+    """Positions (T, N, D) with the tracker's jumps blanked, and how many there were.
+
+    A jump is one step (frame to frame) JUMP_RATIO times longer than both its
+    neighbours and longer than the JUMP_PERCENTILE of all steps (a fish's fast, not a
+    resting fish's one-pixel flicker), between two steps that move (a tracker that
+    holds a resting fish, as ZebraZoom does, times the bout's start itself): the tracker
+    lost the fish for a frame and caught it up (the 8 zebrafish: 14.7, 1.9, then 49.2
+    and 2.3 BL/s). No fish moves so: a burst's speed rises over frames and its coast
+    lasts tenths of a second. Both ends of the step become NaN, a break that stays (not
+    interpolated).
+    """
+    pos = np.array(position, dtype=float)
+    step = np.sqrt(np.sum(np.diff(pos, axis=0) ** 2, axis=-1))  # (T - 1, N)
+    if step.shape[0] < 3 or not np.isfinite(step).any():
+        return pos, 0
+    mid, around = step[1:-1], np.fmax(step[:-2], step[2:])  # fmax: one NaN side is skipped
+    with np.errstate(invalid="ignore"):
+        jump = ((mid > JUMP_RATIO * around) & (mid > np.nanpercentile(step, JUMP_PERCENTILE))
+                & (np.fmin(step[:-2], step[2:]) > 0.0))
+    t, k = np.nonzero(jump)
+    pos[t + 1, k] = np.nan
+    pos[t + 2, k] = np.nan
+    return pos, int(t.size)
+
+
 # ----------------------------------------------------------------------------- load
 def _arena_polygon(arena: Any, border: Any, pos: np.ndarray, unit: float) -> np.ndarray:
     """Arena polygon in file units: the flag's box or circle, else the file's border
@@ -386,7 +417,7 @@ def load_tracks(path: str | Path, *, body_length_m: float, fps: float | None = N
     _check(pos, fps, unit, path.name)
     poly = _arena_polygon(arena, border, pos, unit)
     centre = (poly.min(axis=0) + poly.max(axis=0)) / 2.0
-    pos = fill_gaps(pos, fps)
+    pos, jumps = blank_jumps(fill_gaps(pos, fps))
     pos[..., :2] -= centre
     return Recording(pos / unit, float(fps), (poly - centre) / unit, float(body_length_m),
-                     float(unit), path.name)
+                     float(unit), path.name, jumps)

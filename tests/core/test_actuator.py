@@ -186,6 +186,23 @@ def test_a_strong_turn_settles_on_its_aim_without_swinging_back_and_forth():
     assert abs(heading - 60.0) < 3.0
 
 
+@pytest.mark.parametrize("counter", [1.0, 0.5, 0.0])
+def test_t4_the_counter_steer_scales_the_leads_steer_back(counter):
+    """T4: a fish turning left at 2 rad/s toward a target 10 degrees to its left, with a
+    0.25 s lead (0.5 rad ahead, past the aim): the steer back, 10 degrees less 0.5 rad,
+    is taken whole, by half or not at all; a lead that does not reach past the aim is
+    untouched whatever the counter-steer."""
+    act, s, _ = _acting(ACCELERATE, n=1, senses=dict(counter_steer=counter,
+                                                     steer_lead=0.25))
+    aim = 10 * DEG
+    s.target_dir[:] = np.array([[math.cos(aim)], [math.sin(aim)], [0.0]])
+    for rate, want in ((2.0, counter * (aim - 0.5)), (0.2, aim - 0.05)):
+        s.w_yaw[:] = rate
+        act.off_phi[:], act.off_theta[:] = 0.0, 0.0
+        act.aim(s, s.target_dir, np.ones(1))
+        assert float(act.off_phi[0]) == pytest.approx(want, abs=1e-12)
+
+
 def test_without_the_settle_the_same_turn_swings_every_step():
     """The power of the test above: the plain Euler step of the same fish reverses its
     turn rate again and again (the head swings side to side, 15 degrees a step)."""

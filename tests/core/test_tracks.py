@@ -241,3 +241,35 @@ def test_a_border_the_fish_cross_is_not_the_arena(tmp_path):
     grown = tracks._arena_polygon(None, square, pos, 2.0)  # 2 file units per BL
     np.testing.assert_allclose(grown.min(axis=0), [-1.0, -1.0])
     np.testing.assert_allclose(grown.max(axis=0), [9.0, 3.0])
+
+
+def test_a_tracking_jump_is_blanked_and_a_burst_is_not():
+    """blank_jumps: a step 25 times both its neighbours' (lost a frame, caught it up)
+    becomes a break, both its ends NaN; a burst that rises over frames, a resting fish's
+    one-step flicker (below the 99th percentile) and a tracker that held a resting fish
+    (a zero step beside it) stay as they are."""
+    n_t = 200
+    x = np.cumsum(np.full((n_t, 3), 0.02), axis=0)  # three fish, 0.02 a frame
+    x[120:, 0] += 0.5  # fish 0: one step of 0.52 between steps of 0.02
+    burst = np.cumsum(np.linspace(0.02, 0.2, 10))  # fish 1: a burst over 10 frames
+    x[60:, 1] += np.concatenate([burst, np.full(n_t - 70, burst[-1])])
+    x[:100, 2] = 0.0  # fish 2 held at rest, then moves off with one long step
+    x[100:, 2] = 0.5 + 0.02 * np.arange(n_t - 100)
+    pos = np.stack([x, np.zeros_like(x)], axis=-1)
+    out, count = tracks.blank_jumps(pos)
+    assert count == 1
+    assert np.isnan(out[119:121, 0]).all()
+    assert np.isfinite(np.delete(out[:, 0], [119, 120], axis=0)).all()
+    np.testing.assert_array_equal(out[:, 1:], pos[:, 1:])
+    assert tracks.blank_jumps(pos[:2])[1] == 0  # too short to judge
+
+
+def test_the_8_fish_recordings_tracking_jump_is_blanked_on_loading(tmp_path):
+    """The 8 zebrafish's fish 7 at 8.75 s (14.7, 1.9, then 49.2 and 2.3 BL/s): the one
+    jump in the trajectorytools recordings; the 15 fish have none."""
+    from tests.recordings import LARGE, SMALL, recording
+
+    small = tracks.load_tracks(recording(SMALL, tmp_path), body_length_m=0.035)
+    assert small.jumps == 1 and small.window(0.0, 9.0).jumps == 1
+    assert np.isnan(small.position[245:247, 7]).all()
+    assert tracks.load_tracks(recording(LARGE, tmp_path), body_length_m=0.035).jumps == 0
