@@ -75,8 +75,8 @@ BEAT_CV = 0.75  # bursts spaced more regularly than this (burst_interval_cv; 1 a
 # are a beat: the beat's start rule (B2-B3, R4, T2-T3) replaces the labelled chain
 BEAT_ACCELERATE = 0.9  # a beating fish's chain: this share of each row to accelerate
 BEAT_FORCE_CV = 0.3  # the burst variety's start (B3), refined on the kurtosis
-BEAT_COUNTER_STEER = 0.0  # T4: a beating fish's lead stops its steer, never reverses it
-# (a quick pulsing fish steered back every step at the glass and dithered there)
+BEAT_COUNTER_STEER = 0.0  # T4: a beating wall-follower's lead stops its steer, never
+# reverses it (a quick pulsing fish steered back every step at the glass, dithering)
 
 # statistic -> (kind, tolerance): "rel" |s/r - 1|, "abs" |s - r|, "kurt" ratio of k + 3.
 TOLERANCES: dict[str, tuple[str, float]] = {
@@ -319,6 +319,7 @@ def direct_estimate(rec: Recording, base: FishParams, name: str = "Fitted",
     _jitter_estimate(d, turn)
     _rest_estimate(d, sp, blm)
     _wall_estimate(d, rec, base)
+    _counter_estimate(d)
     return FishParams.from_dict(d)
 
 
@@ -364,9 +365,8 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     see the glass from as far as a fast burst (the speed's 90th percentile) carries
     them, pulse and coast (at least WALL_VIEW_BL: else the glass brake, H4, cuts the
     bursts short near it); the turn leads by half the pulse (T2) and settles over half
-    the coast window (T3); the burst variety (B3) starts at BEAT_FORCE_CV; the lead
-    only stops a steer (T4, BEAT_COUNTER_STEER). Off otherwise: the six at 0, whatever
-    the base's, and the counter-steer whole (1)."""
+    the coast window (T3); the burst variety (B3) starts at BEAT_FORCE_CV. Off
+    otherwise: the six at 0, whatever the base's."""
     sel, acc, u = d["selection"], d["accelerate"], kin["speed"]
     m = analysis.burst_metrics(u, kin["turn_rate"], fs)
     cv, rate = m["burst_interval_cv"], m["burst_rate"]
@@ -374,7 +374,6 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     sel["interval_cv"] = 0.0
     for name in ("coast_time", "coast_power", "turn_lead", "turn_settle", "force_cv"):
         acc[name] = 0.0
-    d["senses"]["counter_steer"] = 1.0
     if not (acc["pulse_time"] > 0 and cv < BEAT_CV and rate > 0
             and math.isfinite(coast) and math.isfinite(rise)):
         return
@@ -396,7 +395,6 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     acc["turn_lead"] = _clip("accelerate", "turn_lead", pulse / 2.0)
     acc["turn_settle"] = _clip("accelerate", "turn_settle", analysis.BURST_COAST_S / 2.0)
     acc["force_cv"] = BEAT_FORCE_CV
-    d["senses"]["counter_steer"] = BEAT_COUNTER_STEER
 
 
 def _beat_row(row: list[float]) -> list[float]:
@@ -410,6 +408,17 @@ def _beat_row(row: list[float]) -> list[float]:
 def beats(params: FishParams) -> bool:
     """Whether a preset is a beating fit's (``_beat_estimate``): a rhythm and a coast."""
     return params.selection.interval_cv > 0 and params.accelerate.coast_time > 0
+
+
+def _counter_estimate(d: dict) -> None:
+    """Start rule of the counter-steer (T4), into the preset dict ``d``: BEAT_COUNTER_STEER
+    for beating wall-followers (a rhythm, a coast and a wall distance), whose quick
+    pulsing fish meet the glass all the time and dithered there while the lead steered
+    them back; whole (1) otherwise (in open water the whole damping aims better: the 15
+    zebrafish's fits read 0.78-0.81 blind with 0, 0.75 with 1)."""
+    beat = d["selection"]["interval_cv"] > 0 and d["accelerate"]["coast_time"] > 0
+    walls = d["habitat"]["wall_distance"] > 0
+    d["senses"]["counter_steer"] = BEAT_COUNTER_STEER if beat and walls else 1.0
 
 
 def _jitter_estimate(d: dict, turn: np.ndarray) -> None:

@@ -185,7 +185,8 @@ class Senses(_Group):
                              "T4: share of the steer lead's correction that may turn the "
                              "steer past zero, steering back against the current turn (1: "
                              "all of it; 0: the lead only stops the steer, so a quick fish "
-                             "does not dither at the glass; beating fits use 0)")
+                             "does not dither at the glass; fits of beating wall-followers "
+                             "use 0)")
     eat_distance: float = p(0.015, 0.0, 1.0, "m", "Eat Distance",
                             "Food closer than this to the fish's head is eaten (its snap reach)")
 

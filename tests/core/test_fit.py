@@ -92,8 +92,9 @@ def test_the_beat_starts_where_the_bursts_come_regularly(large, tmp_path):
     """The beat's start rule: the 15 fish burst on a loose beat (bursts' CV under
     BEAT_CV): nearly every decision accelerates, on an interval of the burst rate, with
     the bursts' own rhythm, a coast (R4) of the recording's, the R3 estimate's impulse,
-    a turn lead and settle, a burst variety, and a lead that only stops a steer (T4).
-    The 8 fish's second half bursts at random (CV 1.0): off, the chain as counted, the
+    a turn lead and settle and a burst variety; in open water the counter-steer stays
+    whole (T4). The 8 fish's first half beats along the glass: the lead only stops a
+    steer. Their second half bursts at random (CV 1.0): off, the chain as counted, the
     counter-steer whole. A beating preset is fitted on the burst's shape too."""
     _, rec = large
     base = load_preset("sapphire_devil")
@@ -114,9 +115,11 @@ def test_the_beat_starts_where_the_bursts_come_regularly(large, tmp_path):
     a, c = p.accelerate, counted.accelerate
     assert a.force * a.pulse_time == pytest.approx(c.force * c.pulse_time)
     assert 0 < a.turn_lead < a.pulse_time and a.turn_settle > 0 and a.force_cv > 0
-    assert p.senses.counter_steer == fit.BEAT_COUNTER_STEER == 0.0
-    assert counted.senses.counter_steer == 1.0
+    assert p.senses.counter_steer == counted.senses.counter_steer == 1.0  # open water
     small = tracks.load_tracks(recording(SMALL, tmp_path), body_length_m=BLM)
+    early = fit.direct_estimate(small.window(0.0, small.duration_s / 2), base)
+    assert fit.beats(early) and early.habitat.wall_distance > 0  # a beating wall-follower
+    assert early.senses.counter_steer == fit.BEAT_COUNTER_STEER == 0.0
     late = small.window(small.duration_s / 2, small.duration_s)
     assert analysis.topview_metrics(late.position, late.fps, late.arena)[
         "burst_interval_cv"] > fit.BEAT_CV
