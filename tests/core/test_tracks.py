@@ -264,12 +264,18 @@ def test_a_tracking_jump_is_blanked_and_a_burst_is_not():
     assert tracks.blank_jumps(pos[:2])[1] == 0  # too short to judge
 
 
-def test_the_8_fish_recordings_tracking_jump_is_blanked_on_loading(tmp_path):
+def test_the_8_fish_recordings_tracking_jump_is_blanked_on_loading(tmp_path, capsys):
     """The 8 zebrafish's fish 7 at 8.75 s (14.7, 1.9, then 49.2 and 2.3 BL/s): the one
-    jump in the trajectorytools recordings; the 15 fish have none."""
+    jump in the trajectorytools recordings, which ``fit`` reports; the 15 fish have
+    none."""
+    from lifefish_addon import cli
     from tests.recordings import LARGE, SMALL, recording
 
-    small = tracks.load_tracks(recording(SMALL, tmp_path), body_length_m=0.035)
+    path = recording(SMALL, tmp_path)
+    small = tracks.load_tracks(path, body_length_m=0.035)
     assert small.jumps == 1 and small.window(0.0, 9.0).jumps == 1
     assert np.isnan(small.position[245:247, 7]).all()
     assert tracks.load_tracks(recording(LARGE, tmp_path), body_length_m=0.035).jumps == 0
+    assert cli.main(["fit", str(path), "--body-length-m", "0.035", "--rounds", "0",
+                     "--out", str(tmp_path / "f.json")]) == 0
+    assert "1 tracking jump(s) blanked" in capsys.readouterr().out
