@@ -222,6 +222,7 @@ class Candidate:
     label: str
     position: np.ndarray
     arena: np.ndarray | None
+    preset: int | None = None  # which --simulate preset: its --repeats runs share it
 
 
 def _judge(part: Recording, cand: Candidate, real: Sample, settings: dict[str, Any],
@@ -236,14 +237,16 @@ def _judge(part: Recording, cand: Candidate, real: Sample, settings: dict[str, A
             "observed": classify(real, obs, seed=seed, names=names)}
 
 
-def merged(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Consecutive rows of one label (a preset's ``--repeats`` simulations) as one: its
-    balanced accuracy and AUC the mean and sd over the runs of their means over the
-    folds (one simulation's figure varies by a few hundredths with its seed), its
-    features and windows the first run's."""
+def merged(rows: list[dict[str, Any]], presets: list[int | None]) -> list[dict[str, Any]]:
+    """Consecutive rows of one preset (``presets[i]`` that of ``rows[i]``, None for one
+    of its own: its ``--repeats`` simulations) as one: its balanced accuracy and AUC the
+    mean and sd over the runs of their means over the folds (one simulation's figure
+    varies by a few hundredths with its seed), its features and windows the first
+    run's. Presets that share a label stay apart."""
     out = []
-    for _, group in itertools.groupby(rows, key=lambda r: r["row"]):
-        group = list(group)
+    keys = [(i,) if p is None else ("preset", p) for i, p in enumerate(presets)]
+    for _, pairs in itertools.groupby(zip(keys, rows), key=lambda kr: kr[0]):
+        group = [r for _, r in pairs]
         if len(group) == 1:
             out.append(group[0])
             continue
@@ -269,7 +272,8 @@ def blind_test(rec: Recording, candidates: list[Candidate], *, span: tuple | Non
     names = tuple(n for n in windows.FEATURES if wall or n not in windows.WALL_FEATURES)
     settings = {"window_s": window_s, "stride_s": stride_s, "names": names}
     real = sample(part.position, part.fps, part.arena, window_s, stride_s, names)
-    rows = merged([_judge(part, c, real, settings, seed) for c in candidates])
+    rows = merged([_judge(part, c, real, settings, seed) for c in candidates],
+                  [c.preset for c in candidates])
     half = rec.duration_s / 2.0
     first, second = rec.window(0.0, half), rec.window(half, rec.duration_s)
     try:
@@ -382,11 +386,11 @@ def candidates(args, rec: Recording, part: Recording, default: str) -> list[Cand
         pos = windows.resample(pos[..., :2], analysis.sample_rate(data), rec.fps)
         out.append(Candidate(f"LifeFish ({os.path.splitext(os.path.basename(path))[0]})",
                              pos, arena))
-    for name in args.simulate or ([] if out else [default]):
+    for i, name in enumerate(args.simulate or ([] if out else [default])):
         params = load_preset(name)
         for run in range(args.repeats):
             pos, arena = simulate_like(part, params, args.seed + run)
-            out.append(Candidate(f"LifeFish ({params.name or name})", pos, arena))
+            out.append(Candidate(f"LifeFish ({params.name or name})", pos, arena, i))
     return out
 
 

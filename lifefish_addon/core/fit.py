@@ -407,7 +407,12 @@ def _beat_row(row: list[float]) -> list[float]:
 
 def beats(params: FishParams) -> bool:
     """Whether a preset is a beating fit's (``_beat_estimate``): a rhythm and a coast."""
-    return params.selection.interval_cv > 0 and params.accelerate.coast_time > 0
+    return _beating(params.selection.interval_cv, params.accelerate.coast_time)
+
+
+def _beating(interval_cv: float, coast_time: float) -> bool:
+    """``beats``' rule on the two values (a preset's or a preset dict's)."""
+    return interval_cv > 0 and coast_time > 0
 
 
 def _counter_estimate(d: dict) -> None:
@@ -416,7 +421,7 @@ def _counter_estimate(d: dict) -> None:
     pulsing fish meet the glass all the time and dithered there while the lead steered
     them back; whole (1) otherwise (in open water the whole damping aims better: the 15
     zebrafish's fits read 0.78-0.81 blind with 0, 0.75 with 1)."""
-    beat = d["selection"]["interval_cv"] > 0 and d["accelerate"]["coast_time"] > 0
+    beat = _beating(d["selection"]["interval_cv"], d["accelerate"]["coast_time"])
     walls = d["habitat"]["wall_distance"] > 0
     d["senses"]["counter_steer"] = BEAT_COUNTER_STEER if beat and walls else 1.0
 

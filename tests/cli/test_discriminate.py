@@ -59,8 +59,9 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys):
 
 
 def test_repeated_simulations_are_one_row_with_their_mean_and_spread():
-    """--repeats: consecutive rows of one label are merged, their figures the mean and sd
-    of the runs' means over the folds; other rows stay as they were."""
+    """--repeats: consecutive rows of one preset are merged, their figures the mean and sd
+    of the runs' means over the folds; other rows stay as they were, also another
+    preset of the same name."""
     require("sklearn", "scikit-learn")
     rng = np.random.default_rng(2)
     n, f = 60, len(windows.FEATURES)
@@ -73,8 +74,10 @@ def test_repeated_simulations_are_one_row_with_their_mean_and_spread():
         runs.append({"row": "LifeFish (p)", "noise_sd_added_bl": shift / 100,
                      "raw": got, "observed": got})
     other = dict(runs[0], row=discriminate.WALK_ROW)
-    rows = discriminate.merged(runs + [other])
+    rows = discriminate.merged(runs + [other], [0, 0, None])
     assert [r["row"] for r in rows] == ["LifeFish (p)", discriminate.WALK_ROW]
+    apart = discriminate.merged(runs, [0, 1])  # two presets, one name: two rows
+    assert [r["raw"] for r in apart] == [runs[0]["raw"], runs[1]["raw"]]
     one, means = rows[0], [r["raw"]["balanced_accuracy"]["mean"] for r in runs]
     assert one["runs"] == 2 and one["noise_sd_added_bl"] == pytest.approx(0.015)
     assert one["raw"]["balanced_accuracy"]["mean"] == pytest.approx(np.mean(means))
