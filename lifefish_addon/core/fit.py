@@ -16,8 +16,9 @@ the one parameter (``CORRECTIONS``: one parameter per statistic) whose statistic
 furthest from the recording by a damped secant step in log(parameter): estimation of a
 monotone relation, not a general optimiser. When the rounds wander off (``PATIENCE``
 rounds since the best that are ``LOST`` worse than it) the next starts again from the
-best, with half steps. The round closest to the recording (fewest statistics outside
-``TOLERANCES``, then the smallest mismatch) is kept.
+best; the parameters that strayed rest until a new best and take half steps after. The
+round closest to the recording (fewest statistics outside AIM x ``TOLERANCES``, then
+the smallest mismatch) is kept.
 
 Equation codes (R, B, T, C, H): docs/MODEL.md#equation-codes.
 """
@@ -25,7 +26,7 @@ Equation codes (R, B, T, C, H): docs/MODEL.md#equation-codes.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -62,7 +63,11 @@ MIN_PULSE_S = 1.0 / 30.0  # shortest thrust pulse: half a tail beat of a 15 Hz b
 # and two steps of the default 60 Hz simulation, so that the step resolves it
 PATIENCE = 3  # rounds since the best, at least LOST worse than it, before going back
 LOST = 2.0  # two more statistics out of tolerance than the best round
-DONE = 0.25  # every statistic within this share of its tolerance: the fit is done
+AIM = 0.5  # the fit aims at this share of each tolerance: it scores, orders and stops
+# on the mismatch over AIM (``aimed``), behind the count out of tolerance (``score``).
+# A blind test tells apart fish as far off as the tolerances allow: held out, the 8
+# fish read 0.664 aimed at the whole tolerances, 0.639 at half, 0.678 at 0.3
+DONE = 0.25  # every statistic within this share of its aim: the fit is done
 STALL = 25  # rounds without a new best after which the fit stops (it has converged,
 # or the model cannot get closer: a round costs one simulation of SIM_S seconds)
 MIN_JITTER = 0.02  # rad/s: the smallest refined jitter (below it the model's own
@@ -101,6 +106,7 @@ BEAT_TOLERANCES: dict[str, tuple[str, float]] = {
 # The thrust pulse moves at constant impulse (force x pulse_time): at a given speed and
 # burst rate the skewness is set by how brief the burst is, not by its size.
 Correction = tuple[str, str, str, int]
+Line = tuple[str, str]  # a correction's (group, parameter)
 _TURNS_WALLS_REST: tuple[Correction, ...] = (  # the lines every fit shares
     ("actuator", "turn_jitter", "turn_rate_p10", +1),
     ("accelerate", "body_radius", "turn_rate_p90", -1),
@@ -154,6 +160,11 @@ def mismatch(stat: str, sim: float | None, rec: float | None) -> float:
         a, b = sim + 3.0, rec + 3.0
         return abs(math.log(a / b)) / math.log(tol) if a > 0 and b > 0 else math.inf
     return abs(sim - rec) / tol
+
+
+def aimed(stat: str, sim: float | None, rec: float | None) -> float:
+    """``mismatch`` in units of the fit's aim, AIM x the tolerance."""
+    return mismatch(stat, sim, rec) / AIM
 
 
 def _measure(stat: str, value: float) -> float:
@@ -584,14 +595,16 @@ def simulated_stats(params: FishParams, rec: Recording, seed: int, n_fish: int |
 def score(sim: dict[str, float], target: dict[str, float],
           stats: tuple[str, ...] = STATS) -> float:
     """Statistics outside tolerance (hard containment above CONTAINED_LIMIT counts as
-    two: fish held against the wall are worse than any one statistic missed), plus a
-    tenth of the mean squared mismatch (each capped at 10): at most 0.1, so it only
-    ranks rounds with as many statistics out."""
-    m = [mismatch(k, sim[k], target[k]) for k in stats]
+    two: fish held against the wall are worse than any one statistic missed), plus half
+    the share of them outside the fit's aim (``aimed`` over 1) and a thousandth of the
+    mean squared aimed mismatch (each capped at 10): under 0.6 together, so they only
+    rank rounds with as many statistics out of tolerance."""
+    m = [aimed(k, sim[k], target[k]) for k in stats]
     m = [min(x, 10.0) for x in m if math.isfinite(x)]
+    n = max(len(m), 1)
     walls = sim.get("contained_share", 0.0) > CONTAINED_LIMIT
-    return float(sum(x > 1.0 for x in m) + 2 * walls
-                 + sum(x * x for x in m) / (1000.0 * max(len(m), 1)))
+    return float(sum(x * AIM > 1.0 for x in m) + 2 * walls
+                 + 0.5 * sum(x > 1.0 for x in m) / n + sum(x * x for x in m) / (1000.0 * n))
 
 
 def _default_slope(stat: str) -> float:
@@ -625,30 +638,36 @@ def _slope(history: list[tuple[FishParams, dict]], group: str, name: str,
 
 
 def correct(params: FishParams, history: list[tuple[FishParams, dict]],
-            target: dict[str, float], damping: float = DAMPING,
-            corrections: tuple[Correction, ...] = CORRECTIONS) -> FishParams:
-    """One CORRECTIONS parameter moved by a secant step (a share ``damping`` of it) on
-    its own statistic: the one whose statistic is furthest out, skipping parameters
-    held at their range's end and those whose last move did not change their statistic
-    at all. ``history[-1]`` is the round of ``params``. Returns
-    ``params`` itself when nothing is left to correct."""
+            target: dict[str, float], damping: float | Mapping[Line, float] = DAMPING,
+            corrections: tuple[Correction, ...] = CORRECTIONS,
+            resting: Collection[Line] = ()) -> FishParams:
+    """One CORRECTIONS parameter moved by a secant step (a share ``damping`` of it, or
+    of its own entry where ``damping`` maps (group, name) to a share) on its own
+    statistic: the one whose statistic is furthest out, skipping parameters held at
+    their range's end, those whose last move did not change their statistic at all and
+    the ``resting`` ones.
+    ``history[-1]`` is the round of ``params``. Returns ``params`` itself when nothing
+    is left to correct."""
     now = history[-1][1]
-    todo = [(mismatch(stat, now[stat], target[stat]), g, n, stat, sign)
+    todo = [(aimed(stat, now[stat], target[stat]), g, n, stat, sign)
             for g, n, stat, sign in corrections]
     for m, group, name, stat, sign in sorted(todo, key=lambda t: -t[0] if math.isfinite(
             t[0]) else 0.0):
         if not (math.isfinite(m) and m > 0.25):
             continue
         switch = OFF_AT_ZERO.get((group, name))
-        if switch is not None and _value(params, *switch) == 0.0:
+        if (group, name) in resting or (switch is not None
+                                        and _value(params, *switch) == 0.0):
             continue
         slope = _slope(history, group, name, stat, corrections)
         if slope == 0.0:  # its last move left the statistic exactly as it was (below
             continue  # what the simulation resolves): the next line takes the round
         x = max(_value(params, group, name), 1e-6)
+        share = (damping.get((group, name), DAMPING) if isinstance(damping, Mapping)
+                 else damping)
         new = _bounded(params, group, name,
                        _clip(group, name, _step(x, stat, now[stat], target[stat], slope,
-                                                sign, damping)))
+                                                sign, share)))
         if abs(new - x) > 1e-3 * x:
             return _moved(params, group, name, new)
     return params
@@ -702,8 +721,9 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
     Each round corrects the last one, which may be worse than the best: a step that
     moves one statistic often moves another, which a later step restores. After
     PATIENCE rounds since the best that are at least LOST worse than it (the fit has
-    wandered off), it goes back to the best and takes half steps from there (``DAMPING``
-    halved each time); STALL rounds without a new best end it. ``progress(fraction,
+    wandered off), it goes back to the best, and the parameters that strayed from it take
+    half steps from there (their ``DAMPING`` halved each time; the others keep theirs);
+    STALL rounds without a new best end it. ``progress(fraction,
     text)`` is called after each simulation; returning False stops early (the best
     preset so far is returned). Same seed, same preset.
     """
@@ -714,7 +734,9 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
                                  if beats(params) else (STATS, CORRECTIONS))
     history: list[tuple[FishParams, dict]] = []
     best: tuple[float, FishParams, dict] | None = None
-    lost, damping, measured, best_round = 0, DAMPING, [], 0
+    lost, measured, best_round = 0, [], 0
+    damping: dict[Line, float] = {}
+    resting: set[Line] = set()  # the lines that strayed, until the next best
     for i in range(rounds + 1):
         stats = simulated_stats(params, rec, seed)
         history.append((params, stats))
@@ -722,24 +744,34 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
         s = score(stats, target, stats_fitted)
         if best is None or s < best[0]:
             best, lost, best_round = (s, params, stats), 0, i
+            resting.clear()
         elif s >= best[0] + LOST:
             lost += 1
-        done = (all(not mismatch(k, stats[k], target[k]) > DONE for k in stats_fitted)
+        done = (all(not aimed(k, stats[k], target[k]) > DONE for k in stats_fitted)
                 or i - best_round >= STALL)
         stop = progress is not None and progress((i + 1) / (rounds + 1),
                                                  f"round {i}: score {s:.2f}") is False
         if done or stop or i == rounds:
             break
         if lost >= PATIENCE:  # back to the best; the next secant starts from it
-            params, lost, damping = best[1], 0, damping / 2.0
+            for line in _strayed(best[1], params, corrections):
+                damping[line] = damping.get(line, DAMPING) / 2.0
+                resting.add(line)
+            params, lost = best[1], 0
             history.append((best[1], best[2]))
-        nxt = correct(params, history, target, damping, corrections)
+        nxt = correct(params, history, target, damping, corrections, resting)
         if nxt is params:
             break
         params = nxt
     assert best is not None
     _, params, after = best
     return FitResult(params, target, measured[0], after, measured)
+
+
+def _strayed(best: FishParams, now: FishParams,
+             corrections: tuple[Correction, ...]) -> list[Line]:
+    """The correction lines whose parameter ``now`` has moved away from ``best``."""
+    return [(g, n) for g, n, _, _ in corrections if _value(now, g, n) != _value(best, g, n)]
 
 
 def table(result: FitResult) -> str:

@@ -296,6 +296,23 @@ def test_each_round_simulates_the_same_however_long_the_recording(monkeypatch):
                     (fit.MAX_SIM_FISH, frames)]
 
 
+def test_the_fit_ranks_a_statistic_past_its_aim_behind_one_inside_it():
+    """Within its tolerance, a statistic past AIM of it ranks the round behind one
+    inside the aim (a blind test sees what the tolerances allow), and ahead of any round
+    with a statistic out of tolerance."""
+    assert 0.0 < fit.AIM < 1.0
+    _, tol = fit.TOLERANCES["speed_median"]
+    target = {"speed_median": 2.0}
+
+    def at(share: float) -> float:  # the fit's score at this share of the tolerance
+        return fit.score({"speed_median": 2.0 * (1.0 + share * tol)}, target,
+                         ("speed_median",))
+
+    inside, past, out = at(0.8 * fit.AIM), at(1.2 * fit.AIM), at(1.2)
+    assert fit.mismatch("speed_median", 2.0 * (1.0 + 1.2 * fit.AIM * tol), 2.0) < 1.0
+    assert inside < 0.1 and inside + 0.3 < past < 1.0 <= out
+
+
 def test_a_fit_that_finds_no_better_round_stops_after_stall_rounds(monkeypatch):
     """Rounds whose statistics never beat the first end the fit STALL rounds after it
     (the model cannot get closer), not after all ROUNDS; a new best restarts the count.
@@ -318,6 +335,40 @@ def test_a_fit_that_finds_no_better_round_stops_after_stall_rounds(monkeypatch):
     result = fit.fit(rec, load_preset("zebrafish"), rounds=200)
     assert len(result.rounds) == 10 + fit.STALL
     assert result.after["speed_median"] == target["speed_median"]
+
+
+def test_a_line_that_led_the_fit_astray_rests_after_the_way_back(monkeypatch):
+    """The burst rate is furthest out, but every move of its line (the decision
+    interval) puts four more statistics out. After PATIENCE such rounds the fit goes
+    back to the best, and the next statistic's line (the glide's area on the turn
+    rate) takes the round from there: the interval rests until
+    a new best. (The fit used to step the same way again at half the step, and loop.)"""
+    rec = walk_recording(20, 1)
+    target = analysis.topview_metrics(rec.position, rec.fps, rec.arena)
+    seen: list = []
+
+    def stats(params, rec, seed, **kw):
+        seen.append(params)
+        out = dict(target, burst_rate=3.0 * target["burst_rate"],
+                   turn_rate_median=1.8 * target["turn_rate_median"], contained_share=0.0)
+        if _value(params, "selection", "decision_interval") != _value(
+                seen[0], "selection", "decision_interval"):
+            for k in ("speed_median", "speed_cv", "turn_rate_p90", "wall_share"):
+                out[k] = 5.0 * target[k] + 1.0
+        return {k: v * (1.0 + 1e-6 * len(seen)) for k, v in out.items()}
+
+    monkeypatch.setattr(fit, "simulated_stats", stats)
+    monkeypatch.setattr(fit, "beats", lambda params: False)
+    fit.fit(rec, load_preset("zebrafish"), rounds=fit.PATIENCE + 1)
+    interval = [_value(p, "selection", "decision_interval") for p in seen]
+    area = [_value(p, "glide", "area_w") for p in seen]
+    assert len(seen) == fit.PATIENCE + 2
+    assert all(x != interval[0] for x in interval[1:-1])  # the strayed rounds
+    assert interval[-1] == interval[0] and area[-1] != area[0]  # back, another line
+
+
+def _value(params, group: str, name: str) -> float:
+    return float(getattr(getattr(params, group), name))
 
 
 def _read_until(proc, stream, marker: bytes, timeout: float) -> bytes:
