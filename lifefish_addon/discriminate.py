@@ -12,7 +12,8 @@ Reference rows: the recording's first half against its second (the floor: what r
 fish differ by) and a correlated random walk with the recording's speeds (the power).
 LifeFish and the walk are judged as simulated ("raw") and as the tracker would have seen
 them ("observed", ``core.observation``). A preset simulated ``--repeats`` times is one row,
-its figures the mean and sd over the simulations. scikit-learn is an optional extra of the
+its figures the mean and sd over the simulations, each judged in folds of its own (a
+split of the fish is part of the test's spread). scikit-learn is an optional extra of the
 command line, imported here only; the add-on never needs it.
 """
 
@@ -223,11 +224,14 @@ class Candidate:
     position: np.ndarray
     arena: np.ndarray | None
     preset: int | None = None  # which --simulate preset: its --repeats runs share it
+    run: int = 0  # which of them: judged with folds of their own (the seed + run)
 
 
 def _judge(part: Recording, cand: Candidate, real: Sample, settings: dict[str, Any],
            seed: int) -> dict[str, Any]:
+    """One candidate, raw and observed, in folds drawn from ``seed`` + its run."""
     w, s, names = settings["window_s"], settings["stride_s"], settings["names"]
+    seed += cand.run
     raw = sample(cand.position, part.fps, cand.arena, w, s, names)
     seen, sd = observation.observe(cand.position, part.position, part.fps,
                                    np.random.default_rng(seed + 7))
@@ -355,8 +359,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --discriminate: seed of the simulations and folds")
     p.add_argument("--repeats", type=int, default=1,
                    help="with --discriminate: simulations of each --simulate preset "
-                        "(seeds SEED to SEED+N-1), judged each; its row gives their mean "
-                        "and sd")
+                        "(seeds SEED to SEED+N-1), judged each in its own folds; its row "
+                        "gives their mean and sd")
 
 
 def _span(text: str | None, rec: Recording) -> tuple[float, float] | None:
@@ -390,7 +394,7 @@ def candidates(args, rec: Recording, part: Recording, default: str) -> list[Cand
         params = load_preset(name)
         for run in range(args.repeats):
             pos, arena = simulate_like(part, params, args.seed + run)
-            out.append(Candidate(f"LifeFish ({params.name or name})", pos, arena, i))
+            out.append(Candidate(f"LifeFish ({params.name or name})", pos, arena, i, run))
     return out
 
 

@@ -58,6 +58,21 @@ def test_bad_flags_are_one_line_and_exit_2(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_each_repeated_simulation_is_judged_in_folds_of_its_own(monkeypatch):
+    """--repeats N: run k of a preset is classified (raw and observed) with the seed
+    SEED + k, its own split of the fish into folds: the split is part of the spread."""
+    seeds: list[int] = []
+    monkeypatch.setattr(discriminate, "classify",
+                        lambda a, b, *, seed=0, **kw: seeds.append(seed) or {})
+    pos = np.cumsum(np.random.default_rng(1).normal(0.0, 0.1, (400, 10, 2)), axis=0)
+    rec = tracks.Recording(pos, 25.0, None, 0.035, 0.035, "walk")
+    settings = {"window_s": 4.0, "stride_s": 1.0, "names": windows.FEATURES}
+    for run in range(3):
+        cand = discriminate.Candidate("LifeFish (p)", pos, None, 0, run)
+        discriminate._judge(rec, cand, None, settings, 5)
+    assert seeds == [5, 5, 6, 6, 7, 7]
+
+
 def test_repeated_simulations_are_one_row_with_their_mean_and_spread():
     """--repeats: consecutive rows of one preset are merged, their figures the mean and sd
     of the runs' means over the folds; other rows stay as they were, also another
