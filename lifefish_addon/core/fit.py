@@ -376,14 +376,16 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     see the glass from as far as a fast burst (the speed's 90th percentile) carries
     them, pulse and coast (at least WALL_VIEW_BL: else the glass brake, H4, cuts the
     bursts short near it); the turn leads by half the pulse (T2) and settles over half
-    the coast window (T3); the burst variety (B3) starts at BEAT_FORCE_CV. Off
-    otherwise: the six at 0, whatever the base's."""
+    the coast window (T3), turned by a force of its own, the burst's (T2); the burst
+    variety (B3) starts at BEAT_FORCE_CV. Off otherwise: the seven at 0, whatever the
+    base's."""
     sel, acc, u = d["selection"], d["accelerate"], kin["speed"]
     m = analysis.burst_metrics(u, kin["turn_rate"], fs)
     cv, rate = m["burst_interval_cv"], m["burst_rate"]
     coast, rise = m["burst_coast_time"], m["burst_rise_time"]
     sel["interval_cv"] = 0.0
-    for name in ("coast_time", "coast_power", "turn_lead", "turn_settle", "force_cv"):
+    for name in ("coast_time", "coast_power", "turn_lead", "turn_force", "turn_settle",
+                 "force_cv"):
         acc[name] = 0.0
     if not (acc["pulse_time"] > 0 and cv < BEAT_CV and rate > 0
             and math.isfinite(coast) and math.isfinite(rise)):
@@ -404,6 +406,9 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     d["senses"]["view_range"] = _clip("senses", "view_range", max(reach, WALL_VIEW_BL)
                                       * d["fin"]["body_length"])
     acc["turn_lead"] = _clip("accelerate", "turn_lead", pulse / 2.0)
+    acc["turn_force"] = acc["force"]  # T2: the turn's own, so the force line moves the
+    # speed alone (the torque's share of a stronger push overshoots the aim: the fish
+    # dither, at twice this force a third of them at rest)
     acc["turn_settle"] = _clip("accelerate", "turn_settle", analysis.BURST_COAST_S / 2.0)
     acc["force_cv"] = BEAT_FORCE_CV
 

@@ -123,8 +123,8 @@ class Accelerate(_Group):
     turn_force: float = p(0.0, 0.0, 10.0, "N", "Turn Force",
                           "With a turn lead: the force whose torque turns the fish during "
                           "the lead (eqs. 5-6, 9), apart from the push's, so a fish can "
-                          "push hard and still turn gently (T2; 0 = the force, scaled by "
-                          "the individual variety like it)")
+                          "push hard and still turn gently (T2; 0 = the force). Scaled "
+                          "by the individual variety as the force is")
     turn_settle: float = p(0.0, 0.0, 2.0, "s", "Turn Settle",
                            "With a thrust pulse: once the torque has faded, the turn rate "
                            "decays with this time constant, so the fish straightens and "

@@ -84,7 +84,10 @@ def per_fish(fish: list[FishParams], keys: np.ndarray) -> Traits:
     var = a["variety"]
     for slot, name in enumerate(("force", "mass", "max_speed", "max_angular_speed",
                                  "a_phi", "body_length")):
-        a[name] = a[name] * (1.0 + var * rng.symmetric(keys, _VARIETY_COUNTER, slot))
+        factor = 1.0 + var * rng.symmetric(keys, _VARIETY_COUNTER, slot)
+        a[name] = a[name] * factor
+        if name == "force":  # T2's own turn force: the same fish, the same strength
+            a["turn_force"] = a["turn_force"] * factor
     a["a_phi"] = np.minimum(a["a_phi"], 89.0)
     mats = np.stack([a["free_matrix"], a["target_matrix"]], axis=1)
     groups: dict[str, Group] = {g: Group() for g in GROUPS}

@@ -342,6 +342,26 @@ def test_t2_the_lead_turns_with_its_own_force():
     assert own == pytest.approx(0.25 * base, rel=1e-12)
 
 
+def test_t2_a_pulsing_zebrafish_pushed_harder_swims_faster_not_slower():
+    """What an animator does: raise the shipped zebrafish's Force. Its turn has a force
+    of its own (T2), so twice and three times the push swim faster, and rest no more.
+    With the torque on the push's force (turn force 0) a stronger push turns each burst
+    past its aim: at three times the force the fish dither to a stop."""
+    from tests.simulation import run
+
+    def swum(fp, factor: float) -> tuple[float, float]:  # median BL/s, share at rest
+        fp = fp.replace("accelerate", force=fp.accelerate.force * factor)
+        res = run(fp, n=6, seconds=12.0, fps=25.0, seed=2)
+        u = res.speed[75:] / fp.fin.body_length
+        return float(np.median(u)), float(np.mean(u < analysis.REST_BL_S))
+
+    zf = load_preset("zebrafish")
+    (u1, rest1), (u2, rest2), (u3, rest3) = (swum(zf, k) for k in (1.0, 2.0, 3.0))
+    assert u1 < u2 < u3 and max(rest2, rest3) < rest1 + 0.05
+    coupled = zf.replace("accelerate", turn_force=0.0)
+    assert swum(coupled, 3.0)[0] < 0.5 * u1
+
+
 def test_b3_each_decisions_force_scales_the_thrust():
     """The burst variety's draw (B3, ``School.f_scale``) multiplies the force of eqs.
     5-7: the first step's speed gain scales with it; off, the scale is not read."""

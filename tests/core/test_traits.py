@@ -41,6 +41,19 @@ def test_variety_scales_each_fish_within_its_share_and_follows_its_key():
     np.testing.assert_array_equal(few.accelerate.force, P.accelerate.force[:5])  # a fish's own draw
 
 
+def test_a_set_turn_force_shares_each_fishs_force_factor():
+    """T2's own turn force is a force of the same fish: the variety scales it by the
+    force's factor, so a turn force equal to the force stays equal fish by fish."""
+    fp = load_preset("zebrafish").replace("individual", variety=0.3)
+    fp = fp.replace("accelerate", turn_force=fp.accelerate.force)
+    P = per_fish([fp] * 50, rng.fish_keys(3, np.arange(50)))
+    assert np.ptp(P.accelerate.force) > 0.0
+    np.testing.assert_array_equal(P.accelerate.turn_force, P.accelerate.force)
+    off = per_fish([fp.replace("accelerate", turn_force=0.0)] * 50,
+                   rng.fish_keys(3, np.arange(50)))
+    assert np.all(off.accelerate.turn_force == 0.0)
+
+
 def test_angles_are_radians_once_and_fields_are_found_by_name():
     fp = load_preset("neon_tetra").replace("individual", variety=0.0)
     P = per_fish([fp] * 3, rng.fish_keys(0, np.arange(3)))
