@@ -66,7 +66,8 @@ LOST = 2.0  # two more statistics out of tolerance than the best round
 AIM = 0.5  # the fit aims at this share of each tolerance: it scores, orders and stops
 # on the mismatch over AIM (``aimed``), behind the count out of tolerance (``score``).
 # A blind test tells apart fish as far off as the tolerances allow: held out, the 8
-# fish read 0.664 aimed at the whole tolerances, 0.639 at half, 0.678 at 0.3
+# fish read 0.664 aimed at the whole tolerances, 0.639 at half, 0.678 at 0.3 (compare
+# --repeats 3 with one fold split for every run; docs/REAL_FISH.md)
 DONE = 0.25  # every statistic within this share of its aim: the fit is done
 STALL = 25  # rounds without a new best after which the fit stops (it has converged,
 # or the model cannot get closer: a round costs one simulation of SIM_S seconds)
@@ -604,12 +605,12 @@ def score(sim: dict[str, float], target: dict[str, float],
     the share of them outside the fit's aim (``aimed`` over 1) and a thousandth of the
     mean squared aimed mismatch (each capped at 10): under 0.6 together, so they only
     rank rounds with as many statistics out of tolerance."""
-    m = [aimed(k, sim[k], target[k]) for k in stats]
-    m = [min(x, 10.0) for x in m if math.isfinite(x)]
-    n = max(len(m), 1)
+    tol = [x for x in (mismatch(k, sim[k], target[k]) for k in stats) if math.isfinite(x)]
+    aim = [min(x / AIM, 10.0) for x in tol]  # ``aimed``, capped
+    n = max(len(tol), 1)
     walls = sim.get("contained_share", 0.0) > CONTAINED_LIMIT
-    return float(sum(x * AIM > 1.0 for x in m) + 2 * walls
-                 + 0.5 * sum(x > 1.0 for x in m) / n + sum(x * x for x in m) / (1000.0 * n))
+    return float(sum(x > 1.0 for x in tol) + 2 * walls
+                 + 0.5 * sum(x > 1.0 for x in aim) / n + sum(x * x for x in aim) / (1000.0 * n))
 
 
 def _default_slope(stat: str) -> float:

@@ -347,8 +347,6 @@ def test_t2_a_pulsing_zebrafish_pushed_harder_swims_faster_not_slower():
     of its own (T2), so twice and three times the push swim faster, and rest no more.
     With the torque on the push's force (turn force 0) a stronger push turns each burst
     past its aim: at three times the force the fish dither to a stop."""
-    from tests.simulation import run
-
     def swum(fp, factor: float) -> tuple[float, float]:  # median BL/s, share at rest
         fp = fp.replace("accelerate", force=fp.accelerate.force * factor)
         res = run(fp, n=6, seconds=12.0, fps=25.0, seed=2)
