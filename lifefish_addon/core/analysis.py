@@ -348,6 +348,7 @@ WALL_BL: float = 1.0
 BURST_PROMINENCE_STD: float = 0.5
 BURST_INTERVALS_MIN: int = 10
 REST_BL_S = 0.1  # slower than this (BL/s) a fish is at rest (rest_share)
+STARTLE_MAD = 20.0  # an acceleration past this x the median absolute deviation: a startle
 BURST_LOOK_S = 0.3  # the burst's shape: how far before a peak its turn is sought
 BURST_COAST_S = 0.12  # and how long after it the coast and the settled turn are read
 BURST_TAIL_S = 0.5  # how long after it the coast's shape is read (R5), to the next burst
@@ -371,6 +372,24 @@ def kurtosis(x: np.ndarray) -> float:
     d = a - a.mean()
     m2 = float(np.mean(d**2))
     return float(np.mean(d**4) / m2**2 - 3.0) if m2 > 0 else math.nan
+
+
+def startle_rate(acc: np.ndarray, fs: float) -> float:
+    """Startles per tracked fish-second: onsets of an acceleration (T, N) over
+    STARTLE_MAD x the median absolute deviation of all of them (S1; the bursts of both
+    trajectorytools recordings stay under it but for 1 in 230 fish-seconds of the 15 fish,
+    the 8 fish's first half has 4 in 70). 0 for an acceleration that never varies, NaN
+    without samples."""
+    a = np.asarray(acc, dtype=float)
+    fin = a[np.isfinite(a)]
+    if fin.size == 0:
+        return math.nan
+    mad = float(np.median(np.abs(fin - np.median(fin))))
+    if not mad > 0:  # an acceleration that never varies has no startle
+        return 0.0
+    over = np.nan_to_num(a, nan=-np.inf) > STARTLE_MAD * mad
+    onsets = over[0].sum() + (over[1:] & ~over[:-1]).sum()
+    return float(onsets) / (fin.size / fs)
 
 
 def topview_kinematics(position: np.ndarray, fs: float) -> dict[str, np.ndarray]:

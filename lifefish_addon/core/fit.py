@@ -80,6 +80,9 @@ BEAT_CV = 0.75  # bursts spaced more regularly than this (burst_interval_cv; 1 a
 # the 8 zebrafish 0.70, their first half 0.63, their second 1.0)
 # are a beat: the beat's start rule (B2-B3, R4, T2-T3) replaces the labelled chain
 BEAT_ACCELERATE = 0.9  # a beating fish's chain: this share of each row to accelerate
+MIN_STARTLES = 3  # fewer startles in the recording say nothing of their rate: off
+STARTLE_CALM_S = 0.15  # S1: a fast start's flight calms over this (fear 1 to FLEEING
+# in 3 of them, 0.45 s: the 8 zebrafish's fastest starts are over within half a second)
 BEAT_FORCE_CV = 0.3  # the burst variety's start (B3), refined on the kurtosis
 BEAT_COUNTER_STEER = 0.0  # T4: a beating wall-follower's lead stops its steer, never
 # reverses it (a quick pulsing fish steered back every step at the glass, dithering)
@@ -134,6 +137,7 @@ BEAT_CORRECTIONS: tuple[Correction, ...] = (
     ("accelerate", "coast_power", "burst_coast_power", +1),
     ("selection", "decision_interval", "burst_rate", -1),
     ("accelerate", "pulse_time", "accel_skewness", -1),
+    ("startle", "boost", "accel_kurtosis", +1),
     ("accelerate", "force_cv", "accel_kurtosis", +1),
     ("accelerate", "a_phi", "turn_rate_median", +1),
     ("accelerate", "turn_settle", "burst_turn_after", +1),
@@ -143,7 +147,8 @@ OFF_AT_ZERO = {("actuator", "turn_jitter"): ("actuator", "turn_jitter"),
                ("accelerate", "pulse_time"): ("accelerate", "pulse_time"),
                ("habitat", "wall_distance"): ("habitat", "wall_distance"),
                ("habitat", "wall_weight"): ("habitat", "wall_distance"),
-               ("glide", "rest_speed"): ("glide", "rest_speed")}
+               ("glide", "rest_speed"): ("glide", "rest_speed"),
+               ("startle", "boost"): ("startle", "rate")}
 
 
 def _tolerance(stat: str) -> tuple[str, float]:
@@ -332,7 +337,21 @@ def direct_estimate(rec: Recording, base: FishParams, name: str = "Fitted",
     _rest_estimate(d, sp, blm)
     _wall_estimate(d, rec, base)
     _counter_estimate(d)
+    _startle_estimate(d, acc, fs)
     return FishParams.from_dict(d)
+
+
+def _startle_estimate(d: dict, acc: np.ndarray, fs: float) -> None:
+    """Start rule of the spontaneous startles (S1), into the preset dict ``d``: the
+    recording's own rate (``analysis.startle_rate``), each flight calmed over
+    STARTLE_CALM_S; off (rate 0) where it has none, whatever the base's."""
+    rate = analysis.startle_rate(acc, fs)
+    seconds = np.isfinite(acc).sum() / fs
+    if not (math.isfinite(rate) and rate * seconds >= MIN_STARTLES):
+        rate = 0.0
+    d["startle"]["rate"] = _clip("startle", "rate", rate)
+    if d["startle"]["rate"] > 0:
+        d["startle"]["calm_time"] = _clip("startle", "calm_time", STARTLE_CALM_S)
 
 
 def _pulse_estimate(d: dict, labels: np.ndarray, acc: np.ndarray, fs: float,

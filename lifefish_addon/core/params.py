@@ -293,7 +293,8 @@ class Obstacle(_Group):
 
 @dataclass(frozen=True)
 class Startle(_Group):
-    """Beyond the paper: flight from a predator with a fast-start burst."""
+    """Beyond the paper: flight from a predator, or a spontaneous fright (S1), with a
+    fast-start burst."""
 
     distance: float = p(0.0, 0.0, 100.0, "m", "Startle Distance",
                         "A predator closer than this startles the fish (0 = off)")
@@ -303,6 +304,9 @@ class Startle(_Group):
                            "Max speed multiplier while fleeing")
     calm_time: float = p(2.0, 0.01, 60.0, "s", "Calm Time",
                          "Time constant of calming down once the predator is out of range")
+    rate: float = p(0.0, 0.0, 10.0, "1/s", "Spontaneous Startles",
+                    "Startles per second a fish makes on its own, with no predator, "
+                    "fleeing a random way (0 = off)")
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from . import rng
 from .actuator import Actuator
 from .body import Body, body_quaternion
 from .constraints import Constraints
+from .fright import Fright
 from .jitter import Jitter
 from .memory import Memory
 from .params import FishParams, ParamError
@@ -64,19 +65,33 @@ def _checked(fish: list[FishParams], config: SimConfig, fish_seeds):
     return seeds, keys, P
 
 
-def _sense(senses: Senses, memory: Memory, s: School, step: int, t: float,
+def _sense(senses: Senses, memory: Memory, fright: Fright, s: School, step: int, t: float,
            food_here: bool) -> None:
     """Layers 1-2 at a sensing instant (walls and obstacles come first, in ``simulate``):
-    food, predator and the free-swimming drift, then the mode into the state."""
+    food, predator or a spontaneous fright (S1) and the free-swimming drift, then the
+    mode into the state."""
     if food_here and s.alive.any():
         sees, nearest = senses.food_seen(s)
         memory.food(s, t, sees, nearest, senses.fpos, senses.head)
-    if senses.startle_on:
-        memory.fear(s, step, t, *senses.predator_near(s, t))
+    if senses.startle_on or fright.on:
+        memory.fear(s, step, t, *_frightened(senses, fright, s, step, t))
     senses.look_around(s, step)
     if senses.drifting:
         s.bias = senses.drift(s, t, step)
     memory.settle(s)
+
+
+def _frightened(senses: Senses, fright: Fright, s: School, step: int, t: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The fish a predator startles, or that startle on their own (S1), and the way
+    each flees (3, n): off the predator where it is near."""
+    near, away = senses.predator_near(s, t) if senses.startle_on else (None, None)
+    if not fright.on:
+        return near, away
+    hit, way = fright.startled(step)
+    if near is None:
+        return hit, way
+    return near | hit, np.where(near, away, way)
 
 
 def _look(senses: Senses, memory: Memory, s: School, t: float) -> None:
@@ -107,7 +122,8 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     sense_steps = max(1, round(config.sense_interval / dt))
     memory = Memory(P, dt, sense_steps, n)
     selection = Selection(P, keys, dt, total_steps)
-    actuator = Actuator(P, dt, n, senses.startle_on, config.tank)
+    fright = Fright(P, keys, sense_steps * dt)  # S1: off unless a fish startles on its own
+    actuator = Actuator(P, dt, n, senses.startle_on or fright.on, config.tank)
     body = Body(P, dt, s)
     jitter = Jitter(P, keys, dt)  # J1: off unless a fish has turn jitter
     constraints = Constraints(P, config, margin, senses.schooling, n)
@@ -130,7 +146,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
         if food_here and not sense:
             memory.chase(s, senses.fpos, senses.head)
         if sense:
-            _sense(senses, memory, s, step, t, food_here)
+            _sense(senses, memory, fright, s, step, t, food_here)
         if step >= s.next_due:
             selection.decide(s, step)
             actuator.set_module(s)
