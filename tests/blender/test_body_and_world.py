@@ -131,6 +131,27 @@ def test_predator_startles_the_school(lf):
                                   for i in np.flatnonzero(startled)])
 
 
+def test_fish_startle_on_their_own_with_no_predator(lf):
+    # S1: the panel's Spontaneous Startles, no predator in the scene
+    fps = 24
+    scenes.short_range(end=fps * 12 + 1)
+    scenes.tank()
+    fish = school(lf, 12)
+    assert bpy.context.scene.lifefish.predator is None
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    calm = np.linalg.norm(np.diff(scenes.locations(fish), axis=0), axis=2) * fps
+    for o in fish:
+        o.lifefish.params.startle.rate = 0.5
+        o.lifefish.params.startle.calm_time = 0.2
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}
+    darting = np.linalg.norm(np.diff(scenes.locations(fish), axis=0), axis=2) * fps
+    # about 70 startles in 144 fish-seconds, each a burst at three times the force
+    assert np.percentile(darting, 99) > 1.2 * np.percentile(calm, 99)
+    assert bpy.ops.lifefish.bake() == {"FINISHED"}  # the same seed, the same keys
+    np.testing.assert_allclose(np.linalg.norm(np.diff(scenes.locations(fish), axis=0),
+                                              axis=2) * fps, darting, atol=1e-9)
+
+
 def test_goal_object_draws_the_school(lf):
     fps = 24
     scenes.short_range(end=fps * 30 + 1)
