@@ -111,3 +111,28 @@ def test_a_fit_with_startles_gives_the_tails_to_them():
     lines = [(g, n) for g, n, stat, _ in fit.BEAT_CORRECTIONS if stat == "accel_kurtosis"]
     assert lines == [("startle", "boost"), ("accelerate", "force_cv")]
     assert fit.OFF_AT_ZERO[("startle", "boost")] == ("startle", "rate")
+
+
+def test_a_predator_and_spontaneous_startles_both_frighten():
+    # the predator sweeps through at 10-12 s; spontaneous startles come at any time
+    from lifefish_addon.core.simulate import Points
+    from tests.simulation import run
+
+    times = np.array([0.0, 9.0, 11.0, 12.0, 40.0])
+    path = np.array([[[1.5, 0, 0]], [[0.3, 0, 0]], [[-0.3, 0, 0]], [[-1.5, 0, 0]],
+                     [[-1.5, 0, 0]]])
+    fp = params.load_preset("sapphire_devil").replace("startle", distance=0.12)
+    fps = 24
+    early = slice(0, 6 * fps)  # the predator 0.7 m off or more: only S1 frightens
+
+    def frights(p):
+        res = run(p, 20, 20, predator=Points(times, path))
+        on = _onsets(res.extra["fear"])
+        return on[:, 0], res
+
+    alone, _ = frights(fp)
+    both, _ = frights(fp.replace("startle", rate=0.3))
+    assert not (alone < early.stop).any()  # no fright before the predator comes
+    assert (both < early.stop).sum() >= 15  # 0.3/s x 20 fish x 6 s: 36 expected
+    assert (alone >= 9 * fps).sum() >= 3  # the predator still startles the school (5)
+    assert (both >= 9 * fps).sum() > (alone >= 9 * fps).sum()
