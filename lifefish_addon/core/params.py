@@ -305,8 +305,8 @@ class Startle(_Group):
     calm_time: float = p(2.0, 0.01, 60.0, "s", "Calm Time",
                          "Time constant of calming down once the predator is out of range")
     rate: float = p(0.0, 0.0, 10.0, "1/s", "Spontaneous Startles",
-                    "Startles per second a fish makes on its own, with no predator, "
-                    "fleeing a random way (0 = off)")
+                    "Startles per second a fish makes on its own, needing no "
+                    "predator; it flees a random way (0 = off)")
 
 
 @dataclass(frozen=True)
