@@ -374,22 +374,20 @@ def kurtosis(x: np.ndarray) -> float:
     return float(np.mean(d**4) / m2**2 - 3.0) if m2 > 0 else math.nan
 
 
-def startle_rate(acc: np.ndarray, fs: float) -> float:
-    """Startles per tracked fish-second: onsets of an acceleration (T, N) over
-    STARTLE_MAD x the median absolute deviation of all of them (S1; the bursts of both
-    trajectorytools recordings stay under it but for 1 in 230 fish-seconds of the 15 fish,
-    the 8 fish's first half has 4 in 70). 0 for an acceleration that never varies, NaN
-    without samples."""
+def startle_onsets(acc: np.ndarray, fs: float) -> tuple[int, float]:
+    """Startles in an acceleration (T, N) and its tracked fish-seconds: the onsets of
+    samples over STARTLE_MAD x the median absolute deviation of all of them (S1; the
+    bursts of both trajectorytools recordings stay under it but for 1 in 230
+    fish-seconds of the 15 fish, the 8 fish's first half has 4 in 70). No onset in an
+    acceleration that never varies."""
     a = np.asarray(acc, dtype=float)
     fin = a[np.isfinite(a)]
-    if fin.size == 0:
-        return math.nan
-    mad = float(np.median(np.abs(fin - np.median(fin))))
-    if not mad > 0:  # an acceleration that never varies has no startle
-        return 0.0
+    seconds = fin.size / fs
+    mad = float(np.median(np.abs(fin - np.median(fin)))) if fin.size else 0.0
+    if not mad > 0:  # no samples, or an acceleration that never varies
+        return 0, seconds
     over = np.nan_to_num(a, nan=-np.inf) > STARTLE_MAD * mad
-    onsets = over[0].sum() + (over[1:] & ~over[:-1]).sum()
-    return float(onsets) / (fin.size / fs)
+    return int(over[0].sum() + (over[1:] & ~over[:-1]).sum()), seconds
 
 
 def topview_kinematics(position: np.ndarray, fs: float) -> dict[str, np.ndarray]:

@@ -343,12 +343,11 @@ def direct_estimate(rec: Recording, base: FishParams, name: str = "Fitted",
 
 def _startle_estimate(d: dict, acc: np.ndarray, fs: float) -> None:
     """Start rule of the spontaneous startles (S1), into the preset dict ``d``: the
-    recording's own rate (``analysis.startle_rate``), each flight calmed over
-    STARTLE_CALM_S; off (rate 0) where it has none, whatever the base's."""
-    rate = analysis.startle_rate(acc, fs)
-    seconds = np.isfinite(acc).sum() / fs
-    if not (math.isfinite(rate) and rate * seconds >= MIN_STARTLES):
-        rate = 0.0
+    recording's own rate (``analysis.startle_onsets`` over its fish-seconds), each
+    flight calmed over STARTLE_CALM_S; off (rate 0) where it has fewer than
+    MIN_STARTLES, whatever the base's."""
+    onsets, seconds = analysis.startle_onsets(acc, fs)
+    rate = onsets / seconds if onsets >= MIN_STARTLES else 0.0
     d["startle"]["rate"] = _clip("startle", "rate", rate)
     if d["startle"]["rate"] > 0:
         d["startle"]["calm_time"] = _clip("startle", "calm_time", STARTLE_CALM_S)

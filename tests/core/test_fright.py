@@ -76,17 +76,18 @@ def test_a_fish_startles_on_its_own_then_calms():
                        open_water(base).position, atol=1e-12)  # off at rate 0
 
 
-def test_the_startle_rate_counts_onsets_over_tracked_fish_seconds():
+def test_the_startles_are_onsets_over_tracked_fish_seconds():
     fs, t = 25.0, 1000
     acc = np.random.default_rng(0).normal(0.0, 1.0, (t, 2))
     acc[100:103, 0] = 80.0  # one startle three samples long
     acc[500, 0] = 80.0
     acc[700, 1] = 80.0
     acc[:50, 1] = np.nan  # untracked: not counted as time
-    expected = 3 / ((2 * t - 50) / fs)
-    assert math.isclose(analysis.startle_rate(acc, fs), expected, rel_tol=1e-12)
-    assert analysis.startle_rate(acc[:, :1] * 0.0 + 1.0, fs) == 0.0
-    assert math.isnan(analysis.startle_rate(np.full((5, 1), np.nan), fs))
+    onsets, seconds = analysis.startle_onsets(acc, fs)
+    assert onsets == 3
+    assert math.isclose(seconds, (2 * t - 50) / fs, rel_tol=1e-12)
+    assert analysis.startle_onsets(acc[:, :1] * 0.0 + 1.0, fs)[0] == 0  # never varies
+    assert analysis.startle_onsets(np.full((5, 1), np.nan), fs) == (0, 0.0)
 
 
 def test_the_fit_starts_the_startles_at_the_recordings_rate():
