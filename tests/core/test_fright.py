@@ -68,8 +68,7 @@ def test_a_fish_startles_on_its_own_then_calms():
     assert np.median(peak / np.maximum(before, 1e-3)) > 1.5  # the fast start
     calmed = int(math.ceil(5 * calm * fps))
     later = [res.extra["fear"][t + calmed, k] for t, k in on if t + calmed < len(res.time)]
-    assert max(later) < FLEEING or len(on) > 1  # calm unless frightened again
-    assert np.median(later) < FLEEING
+    assert np.median(later) < FLEEING  # calm, but for the fish frightened again
     again = open_water(fp, n=20)
     assert np.allclose(again.position, res.position, atol=1e-12)  # the same seed, the same
     assert np.allclose(open_water(base.replace("startle", calm_time=calm)).position,
