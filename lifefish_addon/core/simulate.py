@@ -88,7 +88,7 @@ def _frightened(senses: Senses, fright: Fright, s: School, step: int, t: float
     near, away = senses.predator_near(s, t) if senses.startle_on else (None, None)
     if not fright.on:
         return near, away
-    hit, way = fright.startled(step)
+    hit, way = fright.startled(step, s.local)
     if near is None:
         return hit, way
     return near | hit, np.where(near, away, way)
@@ -122,7 +122,7 @@ def simulate(fish: list[FishParams], config: SimConfig, *, fish_seeds=None,
     sense_steps = max(1, round(config.sense_interval / dt))
     memory = Memory(P, dt, sense_steps, n)
     selection = Selection(P, keys, dt, total_steps)
-    fright = Fright(P, keys, sense_steps * dt)  # S1: off unless a fish startles on its own
+    fright = Fright(P, keys, sense_steps * dt, config.tank)  # S1: off unless one startles
     actuator = Actuator(P, dt, n, senses.startle_on or fright.on, config.tank)
     body = Body(P, dt, s)
     jitter = Jitter(P, keys, dt)  # J1: off unless a fish has turn jitter

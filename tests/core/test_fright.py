@@ -8,15 +8,20 @@ from types import SimpleNamespace
 import numpy as np
 
 from lifefish_addon.core import analysis, fit, params, rng
-from lifefish_addon.core.fright import Fright
+from lifefish_addon.core.fright import Fright, off_the_glass
 from lifefish_addon.core.state import FLEEING
+from lifefish_addon.core.world import Tank
 from tests.simulation import open_water
+
+_TANK = Tank(np.eye(4), np.array([10.0, 10.0, 2.0]))  # the fish at its centre see no glass
+_CENTRE = np.zeros((3, 50))
 
 
 def _fright(rate: float, n: int, sense_dt: float, seed: int = 0) -> Fright:
     keys = rng.fish_keys(seed, np.arange(n))
-    return Fright(SimpleNamespace(startle=SimpleNamespace(rate=np.full(n, rate))), keys,
-                  sense_dt)
+    return Fright(SimpleNamespace(startle=SimpleNamespace(rate=np.full(n, rate)),
+                                  senses=SimpleNamespace(view_range=np.full(n, 1.0))),
+                  keys, sense_dt, _TANK)
 
 
 def test_fish_startle_at_the_stated_rate_and_flee_any_horizontal_way():
@@ -24,7 +29,7 @@ def test_fish_startle_at_the_stated_rate_and_flee_any_horizontal_way():
     f = _fright(rate, n, dt)
     hits, ways = [], []
     for step in range(steps):
-        hit, way = f.startled(step)
+        hit, way = f.startled(step, _CENTRE)
         hits.append(hit)
         ways.append(way[:, hit])
     count = np.sum(hits)
@@ -37,11 +42,38 @@ def test_fish_startle_at_the_stated_rate_and_flee_any_horizontal_way():
 
 
 def test_each_fish_startles_on_its_own_stream():
-    a = np.array([_fright(2.0, 2, 0.1, 3).startled(k)[0] for k in range(300)])
-    b = np.array([_fright(2.0, 6, 0.1, 3).startled(k)[0] for k in range(300)])
-    c = np.array([_fright(2.0, 2, 0.1, 4).startled(k)[0] for k in range(300)])
+    a = np.array([_fright(2.0, 2, 0.1, 3).startled(k, _CENTRE[:, :2])[0] for k in range(300)])
+    b = np.array([_fright(2.0, 6, 0.1, 3).startled(k, _CENTRE[:, :6])[0] for k in range(300)])
+    c = np.array([_fright(2.0, 2, 0.1, 4).startled(k, _CENTRE[:, :2])[0] for k in range(300)])
     assert np.array_equal(a, b[:, :2])
     assert not np.array_equal(a, c)
+
+
+def _ways(n: int) -> np.ndarray:
+    angle = np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)
+    return np.stack([np.cos(angle), np.sin(angle), np.zeros(n)])
+
+
+def test_a_startled_fish_flees_off_the_glass_it_sees_not_into_it():
+    n, reach = 360, np.full(360, 1.0)
+    ways = _ways(n)
+    box = Tank(np.eye(4), np.array([4.0, 6.0, 2.0]))
+    near = np.tile([[1.5], [2.5], [0.0]], n)  # 0.5 m from the +x and the +y glass
+    fled = off_the_glass(ways, near, box, reach)
+    assert np.all(fled[0] <= 1e-12) and np.all(fled[1] <= 1e-12)  # away from both
+    assert np.allclose(np.linalg.norm(fled, axis=0), 1.0)
+    far = off_the_glass(ways, np.zeros((3, n)), box, reach)
+    assert np.array_equal(far, ways)  # no glass in view: the way as drawn
+    round_tank = Tank.cylinder(np.eye(4), 3.0, 2.0)
+    at = np.tile([[0.0], [2.5], [0.0]], n)  # 0.5 m in from the round glass at +y
+    fled = off_the_glass(ways, at, round_tank, reach)
+    assert np.all(fled[1] <= 1e-12) and np.allclose(np.linalg.norm(fled, axis=0), 1.0)
+    turned = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    tilted = Tank(np.block([[turned, np.zeros((3, 1))], [np.zeros((1, 3)), np.ones((1, 1))]]),
+                  box.size)  # the same box turned a quarter: the world's x is its -y
+    fled = off_the_glass(ways, near, tilted, reach)
+    local = turned.T @ fled
+    assert np.all(local[0] <= 1e-12) and np.all(local[1] <= 1e-12)
 
 
 def _onsets(fear: np.ndarray) -> np.ndarray:
