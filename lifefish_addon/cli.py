@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .core.fit import CANDIDATES, MAX_CANDIDATES
 from .core.params import ParamError, load_preset
 from .core.simulate import Food, SimConfig, Tank, simulate
 
@@ -118,6 +119,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="species preset the fit starts from (mass, drag, fins, ...)")
     f.add_argument("--name", help="preset name (default: from the output file)")
     f.add_argument("--rounds", type=int, default=30, help="refinement simulations (max)")
+    f.add_argument("--candidates", type=int, default=CANDIDATES,
+                   help="fits from as many seeds; the one whose 4 s windows look likest "
+                   f"to the recording's is kept (default {CANDIDATES}; 1: one fit)")
     b = sub.add_parser("bake", help="open a .blend, bake its school, save it (needs bpy)")
     b.add_argument("blend")
     b.add_argument("--out", help="save to this path instead of overwriting")
@@ -256,7 +260,7 @@ def cmd_compare(args) -> int:
 
 def _progress_bar(fraction: float, text: str) -> None:
     filled = int(round(30 * fraction))
-    print(f"\rfit [{'#' * filled}{'.' * (30 - filled)}] {100 * fraction:3.0f}% {text:<24}",
+    print(f"\rfit [{'#' * filled}{'.' * (30 - filled)}] {100 * fraction:3.0f}% {text:<34}",
           end="\n" if fraction >= 1.0 else "", file=sys.stderr, flush=True)
 
 
@@ -272,6 +276,8 @@ def cmd_fit(args) -> int:
         raise CliError(f"--out {args.out}: folder {folder} does not exist; create it first")
     if not 0 <= args.rounds <= 200:
         raise CliError(f"--rounds {args.rounds}: must be 0..200")
+    if not 1 <= args.candidates <= MAX_CANDIDATES:
+        raise CliError(f"--candidates {args.candidates}: must be 1..{MAX_CANDIDATES}")
     base = load_preset(args.preset)
     try:
         rec = load_tracks(args.tracks, **_track_kwargs(args))
@@ -283,7 +289,7 @@ def cmd_fit(args) -> int:
     name = args.name or os.path.splitext(os.path.basename(args.out))[0]
     try:
         result = fit(rec, base, seed=args.seed, rounds=args.rounds, name=name,
-                     progress=lambda f, t: _progress_bar(f, t))
+                     progress=lambda f, t: _progress_bar(f, t), candidates=args.candidates)
     except KeyboardInterrupt:  # Ctrl-C: one line, nothing written
         print(f"\nlifefish: fit cancelled: {args.out} not written", file=sys.stderr)
         return 130

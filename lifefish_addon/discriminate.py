@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from .core import analysis, observation, walk, windows
+from .core.likeness import feature_auc, roc_auc, simulate_like
 from .core.tracks import Recording
 
 INSTALL = ("compare --discriminate needs scikit-learn: pip install scikit-learn "
@@ -38,7 +39,6 @@ INSTALL = ("compare --discriminate needs scikit-learn: pip install scikit-learn 
 FOLDS = 5
 PERMUTATION_REPEATS = 5
 TOP = 3
-WARMUP_S = 5.0
 HALVES_ROW = "real 1st half vs 2nd"
 WALK_ROW = "random walk"
 
@@ -55,18 +55,6 @@ def sklearn_parts() -> dict[str, Any]:
     except ImportError:
         raise NoSklearn(INSTALL) from None
     return {"model": GradientBoostingClassifier, "folds": StratifiedGroupKFold}
-
-
-def roc_auc(y: np.ndarray, score: np.ndarray) -> float:
-    """ROC AUC of ``score`` for class 1: the Mann-Whitney U over n1 n0, ties counted
-    half (average ranks); NaN unless both classes are present."""
-    y = np.asarray(y).astype(bool)
-    n1, n0 = int(y.sum()), int((~y).sum())
-    if n1 == 0 or n0 == 0:
-        return math.nan
-    _, inv, counts = np.unique(score, return_inverse=True, return_counts=True)
-    ranks = (np.cumsum(counts) - (counts - 1) / 2.0)[inv]  # average rank, 1-based
-    return float((ranks[y].sum() - n1 * (n1 + 1) / 2.0) / (n1 * n0))
 
 
 def balanced_accuracy(y: np.ndarray, predicted: np.ndarray) -> float:
@@ -104,17 +92,6 @@ def _groups(a: Sample, b: Sample, same_fish: bool) -> np.ndarray:
         return np.minimum((FOLDS * (s.start_s - s.start_s.min()) / span).astype(int),
                           FOLDS - 1)
     return np.concatenate([block(a), block(b)])
-
-
-def feature_auc(y: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Each feature's own ROC AUC for class 1 over its finite windows (NaN if constant
-    or one class is missing)."""
-    out = np.full(x.shape[1], np.nan)
-    for j in range(x.shape[1]):
-        ok = np.isfinite(x[:, j])
-        if ok.any() and np.ptp(x[ok, j]) > 0:
-            out[j] = roc_auc(y[ok], x[ok, j])
-    return out
 
 
 def _fill(train: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -186,27 +163,6 @@ def classify(a: Sample, b: Sample, *, same_fish: bool = False, seed: int = 0,
                     "folds": auc},
             "windows": [len(a.x), len(b.x)], "top_features": top,
             "feature_auc": dict(zip(names, own))}
-
-
-def simulate_like(rec: Recording, params, seed: int) -> tuple[np.ndarray, np.ndarray]:
-    """``params`` simulated as many fish and as long as ``rec``, at its frame rate, in
-    a tank of the arena's shape and size (``fit.tank_for``) from the fit's starts
-    (``fit.start_positions``), after WARMUP_S left out (the start from rest); top-view
-    BL and arena."""
-    from .core.fit import start_positions, tank_for
-    from .core.simulate import SimConfig, simulate
-
-    n = rec.position.shape[1]
-    tank = tank_for(rec, params.senses.view_range)
-    skip = int(round(WARMUP_S * rec.fps))
-    cfg = SimConfig(tank=tank, fps=rec.fps, n_frames=rec.position.shape[0] + skip, seed=seed)
-    start = start_positions(tank, n, seed, params.fin.body_length, level=True)
-    res = simulate([params] * n, cfg, initial_position=start)
-    pos, arena = analysis.simulation_topview({"position": res.position,
-                                              "tank_matrix": res.tank_matrix,
-                                              "tank_size": res.tank_size,
-                                              "body_length": res.body_length})
-    return pos[skip:, :, :2], arena
 
 
 # ------------------------------------------------------------------------ the rows

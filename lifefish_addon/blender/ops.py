@@ -13,7 +13,7 @@ from bpy.types import Operator
 from mathutils import Matrix
 
 from ..core.crowd import fill_spots
-from ..core.fit import fit
+from ..core.fit import CANDIDATES, MAX_CANDIDATES, fit
 from ..core.params import ParamError
 from ..core.simulate import SimCancelled
 from ..core.tracks import TrackError, load_tracks
@@ -494,9 +494,9 @@ class FitJob(Worker):
 
     name = "LifeFish fit"
 
-    def __init__(self, rec, base, seed: int, rounds: int, name: str):
+    def __init__(self, rec, base, seed: int, rounds: int, name: str, candidates: int):
         super().__init__()
-        self.args = (rec, base, seed, rounds, name)
+        self.args = (rec, base, seed, rounds, name, candidates)
         self.fraction, self.note = 0.0, ""
         self.result = self.error = None
 
@@ -505,10 +505,10 @@ class FitJob(Worker):
         return not self.cancelled
 
     def run(self) -> None:
-        rec, base, seed, rounds, name = self.args
+        rec, base, seed, rounds, name, candidates = self.args
         try:
             result = fit(rec, base, seed=seed, rounds=rounds, name=name,
-                         progress=self._progress)
+                         progress=self._progress, candidates=candidates)
             self.result = None if self.cancelled else result
         except Exception as e:  # handed to the main thread
             self.error = e
@@ -543,6 +543,10 @@ class LIFEFISH_OT_fit_preset(_NeedsFish, _TimerModal, Operator):
     seed: IntProperty(name="Seed", default=0, description="Seed of the refinement")
     rounds: IntProperty(name="Rounds", default=30, min=0, max=200,
                         description="Most refinement simulations")
+    candidates: IntProperty(name="Candidates", default=CANDIDATES, min=1,
+                            max=MAX_CANDIDATES,
+                            description="Fits from as many seeds; the one whose 4 s "
+                            "windows look likest to the tracks' is kept (1: one fit)")
     species: StringProperty(name="Species Preset", default="zebrafish",
                             description="Preset the fit starts from (mass, drag, fins, ...)")
 
@@ -558,7 +562,7 @@ class LIFEFISH_OT_fit_preset(_NeedsFish, _TimerModal, Operator):
                           fps=self.fps or None, body_length=self.body_length or None,
                           arena=tuple(self.arena) if self.use_arena else None)
         name = presets.check_name(self.preset_name or Path(self.filepath).stem)
-        return FitJob(rec, base, self.seed, self.rounds, name)
+        return FitJob(rec, base, self.seed, self.rounds, name, self.candidates)
 
     def _apply(self, context, job) -> set:
         if job.error is not None:

@@ -27,14 +27,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Collection, Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
-from . import analysis
+from . import analysis, likeness
+from .arenas import start_positions, tank_for
 from .params import ACCELERATE, BRAKE, CRUISE, GLIDE, GROUPS, FishParams
-from .simulate import SimConfig, Tank, simulate
-from .tracks import Recording, holds
+from .simulate import SimConfig, simulate
+from .tracks import Recording
 
 SMOOTH_S = 0.15  # moving average of the acceleration before labelling
 CRUISE_SIGMA = 0.25  # |a| below this x robust std: cruise
@@ -54,6 +55,11 @@ SAMPLE_S = 300.0
 WINDOW_S = 30.0
 WINDOW_SEGMENTS = 4
 ROUNDS = 50
+CANDIDATES = 3  # fits from as many seeds; the likest (core/likeness.py) is kept
+MAX_CANDIDATES = 9
+CANDIDATE_STRIDE = 1000  # seed apart of two candidates
+LIKENESS_SIMS = 4  # simulations of each candidate that judge its likeness
+LIKENESS_SEED = 10_000  # their seeds start here (the fit's seed times LIKENESS_SIMS on)
 CONTAINED_LIMIT = 0.005  # share of fish-steps held in the tank by the hard constraint
 DAMPING = 0.8  # share of the secant step taken (the statistics are noisy)
 WALL_VIEW_BL = 2.0  # first view range, and "near the wall" for the target matrix
@@ -525,6 +531,7 @@ class FitResult:
     before: dict[str, float]
     after: dict[str, float]
     rounds: list[dict[str, float]] = field(default_factory=list)
+    likeness: list[float] = field(default_factory=list)  # each candidate's distance
 
 
 def sample_windows(rec: Recording, total_s: float = SAMPLE_S,
@@ -543,55 +550,6 @@ def sample_windows(rec: Recording, total_s: float = SAMPLE_S,
     parts = [p for a in starts for p in (rec.position[a:a + width], gap)][:-1]
     return Recording(np.concatenate(parts), rec.fps, rec.arena, rec.body_length_m,
                      rec.unit_per_bl, rec.source)
-
-
-def round_arena(rec: Recording) -> tuple[float, float, float] | None:
-    """(cx, cy, r) in BL of a round arena that holds its tracks, else None: the border is
-    a circle (``Recording.round_arena``) that holds them (``tracks.holds``: a border
-    that does not enclose the tracks is not the water's edge; the fit keeps to the box
-    that bounds it)."""
-    circle = rec.round_arena()
-    if circle is None:
-        return None
-    xy = rec.position[..., :2].reshape(-1, 2)
-    xy = xy[np.isfinite(xy[:, 0])]
-    return circle if xy.size and holds(rec.arena, xy) else None
-
-
-def tank_for(rec: Recording, view_range: float = 0.0) -> Tank:
-    """A tank of the arena's shape and size: an upright cylinder for a round arena that
-    holds its tracks (``round_arena``), else a box. 3D data: as deep as the heights
-    used; top view: as deep as wide and more than twice the view range, so the level
-    fish, started at mid depth, never see floor or ceiling."""
-    w, h = rec.arena_size_m()
-    circle = round_arena(rec)
-    if circle is not None:
-        w = h = 2.0 * circle[2] * rec.body_length_m
-    if rec.position.shape[-1] == 3:
-        z = rec.position[..., 2]
-        depth = max(float(np.nanmax(z) - np.nanmin(z)) * rec.body_length_m,
-                    2.0 * rec.body_length_m)
-    else:
-        depth = max(4.0 * rec.body_length_m, 2.2 * view_range, min(w, h))
-    if circle is not None:
-        return Tank.cylinder(np.eye(4), w / 2.0, depth)
-    return Tank(np.eye(4), np.array([w, h, depth]))
-
-
-def start_positions(tank: Tank, n: int, seed: int, body_length: float,
-                    level: bool) -> np.ndarray:
-    """Start positions (n, 3) of a simulation in ``tank``: drawn within 0.8 of its
-    half-size less a body length, the square of draws mapped onto the disc of a round
-    tank (radius by radius); ``level``: at mid-depth (a top view: the floor stays out
-    of view)."""
-    start = np.random.default_rng(seed).uniform(-0.8, 0.8, (n, 3))
-    if tank.round:
-        start[:, :2] *= (np.abs(start[:, :2]).max(axis=1)
-                         / np.maximum(np.hypot(start[:, 0], start[:, 1]), 1e-12))[:, None]
-    start *= tank.size / 2 - body_length
-    if level:
-        start[:, 2] = 0.0
-    return start
 
 
 def simulated_stats(params: FishParams, rec: Recording, seed: int, n_fish: int | None = None,
@@ -739,7 +697,57 @@ def _bounded(params: FishParams, group: str, name: str, value: float) -> float:
 
 
 def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS,
-        name: str = "Fitted", progress: Progress | None = None) -> FitResult:
+        name: str = "Fitted", progress: Progress | None = None,
+        candidates: int = CANDIDATES) -> FitResult:
+    """``candidates`` fits (``refine``), the first with ``seed``, the others with seeds
+    CANDIDATE_STRIDE apart; the one whose windows look likest to the recording's is kept
+    (``likeness``: LIKENESS_SIMS simulations each, the same seeds for every candidate).
+    The statistics leave a family of presets that meet them all (a wide turn variety
+    with a heavy body, or a narrow one with a light body), which the blind test tells
+    apart; the windows' own AUCs rank them as it does. ``progress(fraction, text)`` is
+    called after each simulation; returning False stops early (the best preset so far
+    is returned). Same seed, same preset; one candidate is ``refine`` alone."""
+    if not 1 <= candidates <= MAX_CANDIDATES:
+        raise ValueError(f"candidates {candidates}: must be 1..{MAX_CANDIDATES}")
+    sample = sample_windows(rec)
+    real = likeness.recording_features(sample) if candidates > 1 else None
+    judged = replace(sample, position=sample.position[:, :MAX_SIM_FISH])  # as simulated
+    kept, distances = None, []
+    for k in range(candidates):
+        share = _Share(progress, k, candidates)
+        result = refine(rec, base, seed=seed + k * CANDIDATE_STRIDE, rounds=rounds,
+                        name=name, progress=share)
+        if real is not None and not share.stopped:
+            seeds = [LIKENESS_SEED + seed * LIKENESS_SIMS + j for j in range(LIKENESS_SIMS)]
+            d = likeness.simulated_distance(result.params, judged, real, seeds)
+            distances.append(d)
+            if kept is None or d < kept[0]:
+                kept = (d, result)
+        elif kept is None:
+            kept = (math.nan, result)
+        if share.stopped:
+            break
+    assert kept is not None
+    return replace(kept[1], likeness=distances)
+
+
+class _Share:
+    """A candidate's share of the progress bar; remembers a request to stop."""
+
+    def __init__(self, progress: Progress | None, k: int, count: int) -> None:
+        self.progress, self.k, self.count, self.stopped = progress, k, count, False
+
+    def __call__(self, fraction: float, text: str) -> bool:
+        if self.progress is None:
+            return True
+        label = f"fit {self.k + 1}/{self.count}, {text}" if self.count > 1 else text
+        if self.progress((self.k + fraction) / self.count, label) is False:
+            self.stopped = True
+        return not self.stopped
+
+
+def refine(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS,
+           name: str = "Fitted", progress: Progress | None = None) -> FitResult:
     """Direct estimate, then up to ``rounds`` corrected simulations; the best is kept.
 
     Each round corrects the last one, which may be worse than the best: a step that

@@ -35,7 +35,7 @@ def test_fit_saves_a_user_preset_and_loads_it_into_the_fish(lf, tmp_path):
     other.select_set(True)
     csv = p4_tracks_csv(lf, tmp_path / "p4 tank.csv")
     assert bpy.ops.lifefish.fit_preset(filepath=str(csv), fps=25.0, body_length_m=0.065,
-                                       rounds=2, seed=1) == {"FINISHED"}
+                                       rounds=2, seed=1, candidates=2) == {"FINISHED"}
     path = lf.presets.user_dir() / "p4 tank.json"
     saved = lf.params.load_preset(path)
     assert json.loads(path.read_text())["name"] == "p4 tank"
@@ -74,12 +74,12 @@ def test_bad_tracks_change_nothing(lf, tmp_path):
 def test_a_cancelled_fit_job_gives_no_preset(lf, tmp_path):
     tr = __import__(lf.params.__name__.rpartition(".")[0] + ".tracks", fromlist=["x"])
     rec = tr.load_tracks(p4_tracks_csv(lf, tmp_path / "t.csv"), body_length_m=0.065, fps=25.0)
-    job = lf.ops.FitJob(rec, lf.params.load_preset("p4"), 0, 5, "cancelled")
+    job = lf.ops.FitJob(rec, lf.params.load_preset("p4"), 0, 5, "cancelled", 3)
     job.cancel()
     job.start(threaded=True)
     job.wait(120)
     assert not job.running and job.result is None and job.error is None
-    done = lf.ops.FitJob(rec, lf.params.load_preset("p4"), 0, 1, "done")
+    done = lf.ops.FitJob(rec, lf.params.load_preset("p4"), 0, 1, "done", 2)
     done.start(threaded=True)
     done.wait(120)
     assert done.result is not None and done.fraction == pytest.approx(1.0)
