@@ -4,10 +4,11 @@ The blind test (``compare --discriminate``) trains a classifier, an optional ext
 add-on never needs. The fit needs a cheaper judge it can run itself: each window feature's
 own ROC AUC between the recording's windows and the simulation's (``windows.FEATURES``,
 the blind test's description), 0.5 where the two cannot be told apart by that feature.
-The likeness distance is the root mean square of AUC - 0.5 over the features defined on
-both sides. Over ten fits of each trajectorytools recording's first half it ranks the fits
-as the blind test on the held-out second half does (correlation 0.73 on the 15 fish,
-0.57 on the 8; docs/REAL_FISH.md), so the fit keeps the candidate it finds nearest.
+The likeness distance is the mean of |AUC - 0.5| over the features defined on both
+sides. Over ten fits of each trajectorytools recording's first half, judged on eight
+simulations, it ranks the fits as the blind test on the held-out second half does
+(correlation 0.96 on the 15 fish, 0.72 on the 8; docs/REAL_FISH.md), so the fit keeps
+the candidate it finds nearest.
 """
 
 from __future__ import annotations
@@ -49,14 +50,14 @@ def feature_auc(y: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def distance(real: np.ndarray, sim: np.ndarray) -> float:
-    """The likeness distance of two sets of window features (W, F): the root mean
-    square over the features of their own AUC less 0.5 (0: no feature tells them
-    apart; 0.5: every feature does). NaN where no feature is defined on both sides."""
+    """The likeness distance of two sets of window features (W, F): the mean over the
+    features of how far their own AUC lies from 0.5 (0: no feature tells them apart;
+    0.5: every feature does). NaN where no feature is defined on both sides."""
     x = np.concatenate([real, sim])
     y = np.r_[np.zeros(len(real)), np.ones(len(sim))]
     auc = feature_auc(y, x)
     auc = auc[np.isfinite(auc)]
-    return float(np.sqrt(np.mean((auc - 0.5) ** 2))) if auc.size else math.nan
+    return float(np.mean(np.abs(auc - 0.5))) if auc.size else math.nan
 
 
 def recording_features(rec: Recording, window_s: float = windows.WINDOW_S) -> np.ndarray:

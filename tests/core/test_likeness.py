@@ -26,8 +26,8 @@ def test_the_distance_is_nought_for_the_same_windows_and_half_for_parted_ones():
     assert likeness.distance(x, x) == pytest.approx(0.0, abs=1e-12)
     assert likeness.distance(x, x + 100.0) == pytest.approx(0.5)
     half = x.copy()
-    half[:, :1] += 100.0  # one feature of five tells them apart: sqrt(0.25 / 5)
-    assert likeness.distance(x, half) == pytest.approx(np.sqrt(0.05), abs=0.02)
+    half[:, :1] += 100.0  # one feature of five tells them apart: 0.5 / 5
+    assert likeness.distance(x, half) == pytest.approx(0.1, abs=0.02)
     blank = np.full_like(x, np.nan)
     blank[:, 0] = x[:, 0]  # features undefined on one side are left out
     assert likeness.distance(x, blank) == pytest.approx(0.0, abs=1e-12)
