@@ -60,6 +60,7 @@ MAX_CANDIDATES = 9
 CANDIDATE_STRIDE = 1000  # seed apart of two candidates
 LIKENESS_SIMS = 8  # simulations of each candidate that judge its likeness
 LIKENESS_SEED = 10_000  # their seeds start here (the fit's seed times LIKENESS_SIMS on)
+LIKENESS_S = 60.0  # each as long as the recording's sample, at most (and its fish, 16)
 CONTAINED_LIMIT = 0.005  # share of fish-steps held in the tank by the hard constraint
 DAMPING = 0.8  # share of the secant step taken (the statistics are noisy)
 WALL_VIEW_BL = 2.0  # first view range, and "near the wall" for the target matrix
@@ -701,7 +702,8 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
         candidates: int = CANDIDATES) -> FitResult:
     """``candidates`` fits (``refine``), the first with ``seed``, the others with seeds
     CANDIDATE_STRIDE apart; the one whose windows look likest to the recording's is kept
-    (``likeness``: LIKENESS_SIMS simulations each, the same seeds for every candidate).
+    (``likeness``: LIKENESS_SIMS simulations each of the sample's fish, at most
+    MAX_SIM_FISH, for its length, at most LIKENESS_S; the same seeds for every one).
     The statistics leave a family of presets that meet them all (a wide turn variety
     with a heavy body, or a narrow one with a light body), which the blind test tells
     apart; the windows' own AUCs rank them as it does. ``progress(fraction, text)`` is
@@ -711,7 +713,8 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
         raise ValueError(f"candidates {candidates}: must be 1..{MAX_CANDIDATES}")
     sample = sample_windows(rec)
     real = likeness.recording_features(sample) if candidates > 1 else None
-    judged = replace(sample, position=sample.position[:, :MAX_SIM_FISH])  # as simulated
+    frames = int(LIKENESS_S * sample.fps) + 1  # simulated as long, at most
+    judged = replace(sample, position=sample.position[:frames, :MAX_SIM_FISH])
     kept, distances = None, []
     for k in range(candidates):
         share = _Share(progress, k, candidates)

@@ -93,3 +93,22 @@ def test_a_fit_stopped_in_its_second_candidate_keeps_the_first():
     fractions = [f for f, _ in seen]
     assert fractions == sorted(fractions) and 0.33 < fractions[-1] < 0.67
     assert seen[0][1].startswith("fit 1/3, round 0")
+
+
+def test_the_candidates_are_judged_on_at_most_a_minute_of_sixteen_fish(monkeypatch):
+    """The likeness simulations cost no more for a long recording of many fish: each is
+    as long as the recording's sample up to LIKENESS_S, with its fish up to
+    MAX_SIM_FISH; the recording's own windows are all of them."""
+    rec = walk_recording(90.0, 20)
+    seen = []
+
+    def judged(params, like, real, seeds):
+        seen.append((like.position.shape, real.shape[0], len(seeds)))
+        return float(len(seen))
+
+    monkeypatch.setattr(likeness, "simulated_distance", judged)
+    got = fit.fit(rec, load_preset("zebrafish"), rounds=0, candidates=2)
+    frames = int(fit.LIKENESS_S * rec.fps) + 1
+    assert seen == [((frames, fit.MAX_SIM_FISH, 2), 20 * 87, fit.LIKENESS_SIMS)] * 2
+    assert got.likeness == [1.0, 2.0]
+    assert got.params == fit.refine(rec, load_preset("zebrafish"), rounds=0).params
