@@ -135,12 +135,8 @@ def test_folds_group_by_fish_and_by_time_block_for_one_fish():
     assert np.all(np.diff(blocks[:40]) >= 0)  # blocks follow time
 
 
-def test_roc_auc_and_balanced_accuracy_known_answers():
-    y = np.array([0, 0, 1, 1])
-    assert discriminate.roc_auc(y, np.array([0.1, 0.4, 0.35, 0.8])) == pytest.approx(0.75)
-    assert discriminate.roc_auc(y, np.array([0.5, 0.5, 0.5, 0.5])) == pytest.approx(0.5)
-    assert discriminate.roc_auc(y, np.array([0.1, 0.2, 0.3, 0.4])) == pytest.approx(1.0)
-    assert np.isnan(discriminate.roc_auc(np.zeros(3), np.arange(3.0)))
+def test_balanced_accuracy_known_answer():
+    """(ROC AUC's known answers: tests/core/test_likeness.py, where it lives.)"""
     # 3 of 4 of class 0 right, 1 of 2 of class 1: (0.75 + 0.5) / 2
     yy = np.array([0, 0, 0, 0, 1, 1])
     assert discriminate.balanced_accuracy(yy, np.array([0, 0, 0, 1, 1, 0])) == \
