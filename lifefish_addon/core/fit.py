@@ -715,23 +715,22 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
     real = likeness.recording_features(sample) if candidates > 1 else None
     frames = int(LIKENESS_S * sample.fps) + 1  # simulated as long, at most
     judged = replace(sample, position=sample.position[:frames, :MAX_SIM_FISH])
-    kept, distances = None, []
+    seeds = [LIKENESS_SEED + seed * LIKENESS_SIMS + j for j in range(LIKENESS_SIMS)]
+    results, distances = [], []
     for k in range(candidates):
         share = _Share(progress, k, candidates)
-        result = refine(rec, base, seed=seed + k * CANDIDATE_STRIDE, rounds=rounds,
-                        name=name, progress=share)
-        if real is not None and not share.stopped:
-            seeds = [LIKENESS_SEED + seed * LIKENESS_SIMS + j for j in range(LIKENESS_SIMS)]
-            d = likeness.simulated_distance(result.params, judged, real, seeds)
-            distances.append(d)
-            if kept is None or d < kept[0]:
-                kept = (d, result)
-        elif kept is None:
-            kept = (math.nan, result)
-        if share.stopped:
+        results.append(refine(rec, base, seed=seed + k * CANDIDATE_STRIDE, rounds=rounds,
+                              name=name, progress=share))
+        if share.stopped:  # a stopped candidate is kept only if it is the first
             break
-    assert kept is not None
-    return replace(kept[1], likeness=distances)
+        if real is not None:
+            distances.append(likeness.simulated_distance(results[-1].params, judged, real,
+                                                         seeds))
+    best = 0
+    for i, d in enumerate(distances):
+        if d < distances[best]:
+            best = i
+    return replace(results[best], likeness=distances)
 
 
 class _Share:

@@ -60,10 +60,15 @@ def distance(real: np.ndarray, sim: np.ndarray) -> float:
     return float(np.mean(np.abs(auc - 0.5))) if auc.size else math.nan
 
 
+def window_features(position: np.ndarray, fps: float, arena: np.ndarray | None,
+                    window_s: float = windows.WINDOW_S) -> np.ndarray:
+    """The features of top-view tracks (T, N, 2) in BL cut into windows every STRIDE_S."""
+    return windows.features(windows.cut(position, fps, window_s, STRIDE_S), arena)
+
+
 def recording_features(rec: Recording, window_s: float = windows.WINDOW_S) -> np.ndarray:
     """The window features of a recording's top view (its 2D tracks, in its arena)."""
-    win = windows.cut(rec.position[..., :2], rec.fps, window_s, STRIDE_S)
-    return windows.features(win, rec.arena)
+    return window_features(rec.position[..., :2], rec.fps, rec.arena, window_s)
 
 
 def simulate_like(rec: Recording, params, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -91,5 +96,5 @@ def simulated_distance(params, rec: Recording, real: np.ndarray, seeds: list[int
     sims = []
     for s in seeds:
         pos, arena = simulate_like(rec, params, s)
-        sims.append(windows.features(windows.cut(pos, rec.fps, window_s, STRIDE_S), arena))
+        sims.append(window_features(pos, rec.fps, arena, window_s))
     return distance(real, np.concatenate(sims))
