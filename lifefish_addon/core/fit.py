@@ -91,6 +91,9 @@ MIN_STARTLES = 3  # fewer startles in the recording say nothing of their rate: o
 STARTLE_CALM_S = 0.15  # S1: a fast start's flight calms over this (fear 1 to FLEEING
 # in 3 of them, 0.45 s: the 8 zebrafish's fastest starts are over within half a second)
 BEAT_FORCE_CV = 0.3  # the burst variety's start (B3), refined on the kurtosis
+MAX_TURN_VARIETY = 45.0  # deg: a fitted a_phi at most this, so no burst pushes more
+# sideways than forward (R(a) is uniform in [-a, a]); the turn statistics leave a
+# family from 17 to 89 degrees, the widest told apart (docs/REAL_FISH.md)
 BEAT_COUNTER_STEER = 0.0  # T4: a beating wall-follower's lead stops its steer, never
 # reverses it (a quick pulsing fish steered back every step at the glass, dithering)
 
@@ -403,7 +406,8 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     them, pulse and coast (at least WALL_VIEW_BL: else the glass brake, H4, cuts the
     bursts short near it); the turn leads by half the pulse (T2) and settles over half
     the coast window (T3), turned by a force of its own, the burst's (T2); the burst
-    variety (B3) starts at BEAT_FORCE_CV. Off otherwise: the seven at 0, whatever the
+    variety (B3) starts at BEAT_FORCE_CV, the turn variety at most MAX_TURN_VARIETY
+    (the refinement's bound, ``_bounded``). Off otherwise: the seven at 0, whatever the
     base's."""
     sel, acc, u = d["selection"], d["accelerate"], kin["speed"]
     m = analysis.burst_metrics(u, kin["turn_rate"], fs)
@@ -437,6 +441,7 @@ def _beat_estimate(d: dict, kin: dict[str, np.ndarray], fs: float) -> None:
     # dither, at twice this force a third of them at rest)
     acc["turn_settle"] = _clip("accelerate", "turn_settle", analysis.BURST_COAST_S / 2.0)
     acc["force_cv"] = BEAT_FORCE_CV
+    acc["a_phi"] = min(acc["a_phi"], MAX_TURN_VARIETY)
 
 
 def _beat_row(row: list[float]) -> list[float]:
@@ -682,7 +687,8 @@ def _bounded(params: FishParams, group: str, name: str, value: float) -> float:
     """``value`` kept consistent with the rest: a decision interval of at least one
     60 Hz step and, with a thrust pulse, at least the shortest pulse and its fade; a
     pulse no longer than the interval less its fade; a preferred wall distance of at
-    least MIN_WALL_BL; a turn jitter of at least MIN_JITTER."""
+    least MIN_WALL_BL; a turn jitter of at least MIN_JITTER; a turn variety of at most
+    MAX_TURN_VARIETY."""
     ramp = params.actuator.ramp_time
     pulse = params.accelerate.pulse_time
     if (group, name) == ("selection", "decision_interval"):
@@ -694,6 +700,8 @@ def _bounded(params: FishParams, group: str, name: str, value: float) -> float:
         return max(value, MIN_WALL_BL)
     if (group, name) == ("actuator", "turn_jitter"):
         return max(value, MIN_JITTER)
+    if (group, name) == ("accelerate", "a_phi"):
+        return min(value, MAX_TURN_VARIETY)
     return value
 
 

@@ -128,6 +128,25 @@ def test_the_beat_starts_where_the_bursts_come_regularly(large, tmp_path):
     assert set(fit.BEAT_TOLERANCES) <= beat_stats
 
 
+def test_the_turn_variety_stays_within_its_bound(large):
+    """No fitted burst pushes more sideways than forward: a beating fit starts its turn
+    variety at MAX_TURN_VARIETY at most, whatever the base's; a turn rate far below its
+    target moves a narrower variety up, but one at the bound no further, and the next
+    line out (the decision interval on the burst rate) takes the round."""
+    _, rec = large
+    p = fit.direct_estimate(rec, load_preset("sapphire_devil").replace("accelerate",
+                                                                       a_phi=80.0))
+    assert fit.beats(p) and p.accelerate.a_phi == fit.MAX_TURN_VARIETY
+    target = {k: 1.0 for k in fit.STATS + tuple(fit.BEAT_TOLERANCES)}
+    now = dict(target, turn_rate_median=0.3, burst_rate=0.8)
+    q = fit.correct(p, [(p, now)], target, corrections=fit.BEAT_CORRECTIONS)
+    assert q.accelerate.a_phi == p.accelerate.a_phi
+    assert q.selection.decision_interval != p.selection.decision_interval
+    narrow = p.replace("accelerate", a_phi=20.0)
+    r = fit.correct(narrow, [(narrow, now)], target, corrections=fit.BEAT_CORRECTIONS)
+    assert 20.0 < r.accelerate.a_phi <= fit.MAX_TURN_VARIETY
+
+
 def test_a_line_whose_last_move_changed_nothing_hands_over():
     """The burst rate is furthest out and the decision interval its line; once a move
     of the interval leaves the burst rate exactly as it was (below what the simulation
