@@ -91,7 +91,8 @@ MIN_STARTLES = 3  # fewer startles in the recording say nothing of their rate: o
 STARTLE_CALM_S = 0.15  # S1: a fast start's flight calms over this (fear 1 to FLEEING
 # in 3 of them, 0.45 s: the 8 zebrafish's fastest starts are over within half a second)
 BEAT_FORCE_CV = 0.3  # the burst variety's start (B3), refined on the kurtosis
-MAX_TURN_VARIETY = 45.0  # deg: a fitted a_phi at most this, so no burst pushes more
+MAX_TURN_VARIETY = 45.0  # deg: a beating fit's a_phi at most this (its start and its
+# refinement; a fit without the beat keeps the base's), so no burst pushes more
 # sideways than forward (R(a) is uniform in [-a, a]); the turn statistics leave a
 # family from 17 to 89 degrees, the widest told apart (docs/REAL_FISH.md)
 BEAT_COUNTER_STEER = 0.0  # T4: a beating wall-follower's lead stops its steer, never
@@ -734,10 +735,7 @@ def fit(rec: Recording, base: FishParams, *, seed: int = 0, rounds: int = ROUNDS
         if real is not None:
             distances.append(likeness.simulated_distance(results[-1].params, judged, real,
                                                          seeds))
-    best = 0
-    for i, d in enumerate(distances):
-        if d < distances[best]:
-            best = i
+    best = min(range(len(distances)), key=distances.__getitem__, default=0)  # 1st nearest
     return replace(results[best], likeness=distances)
 
 
