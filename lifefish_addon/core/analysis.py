@@ -347,6 +347,8 @@ SPECTRUM_MAX_FPS_SHARE: float = 0.4
 WALL_BL: float = 1.0
 BURST_PROMINENCE_STD: float = 0.5
 BURST_INTERVALS_MIN: int = 10
+CLOSING_BL_S = 0.5  # closing on the glass faster than this (BL/s): above the tracker's
+# noise in a central difference (0.01 BL at 30 fps: 0.2 BL/s)
 REST_BL_S = 0.1  # slower than this (BL/s) a fish is at rest (rest_share)
 STARTLE_MAD = 20.0  # an acceleration past this x the median absolute deviation: a startle
 BURST_LOOK_S = 0.3  # the burst's shape: how far before a peak its turn is sought
@@ -657,6 +659,20 @@ def border_distance(xy: np.ndarray, polygon: np.ndarray) -> np.ndarray:
                 0.0, 1.0)
     closest = a + t[..., None] * ab
     return np.sqrt(np.sum((pts - closest) ** 2, axis=-1)).min(axis=-1)
+
+
+def closing_times(position: np.ndarray, arena: np.ndarray, fps: float,
+                  min_speed: float = CLOSING_BL_S) -> np.ndarray:
+    """Seconds to contact of the tracked samples (top view, BL) closing on the border
+    faster than ``min_speed`` BL/s: the gap to the hard containment (half a body from
+    the glass) over the speed toward the glass (the border distance's central
+    difference). A glass brake of T_b (H4) keeps every one at least T_b."""
+    dist = border_distance(np.asarray(position, dtype=float)[..., :2], arena)
+    if dist.shape[0] < 3:
+        return np.empty(0)
+    toward = -np.gradient(dist, axis=0) * fps
+    closing = np.isfinite(toward) & (toward > min_speed)
+    return np.maximum(dist[closing] - 0.5, 0.0) / toward[closing]
 
 
 def wall_share(position: np.ndarray, arena: np.ndarray) -> float:

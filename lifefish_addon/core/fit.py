@@ -82,6 +82,10 @@ MIN_JITTER = 0.02  # rad/s: the smallest refined jitter (below it the model's ow
 # turns set the 10th percentile, and the rounds go to the other statistics)
 JITTER_P10 = 0.12566  # 10th percentile of |z|, z standard normal (the jitter's start)
 WALL_BRAKE_S = 0.8  # glass brake of a wall-follower whose base preset has none
+GLASS_BRAKE_PCT = 1.0  # H4 of a fish that does not follow the glass: this percentile of
+# its times to contact (the 15 zebrafish's first half: 0.49 s; a wall-follower keeps
+# WALL_BRAKE_S, its brake holding it along the glass with H1)
+MIN_CLOSING = 100  # samples closing on the glass, at least, for that percentile
 REST_ON = 0.15  # share of samples at rest (analysis.REST_BL_S) that switches B1 on
 BEAT_CV = 0.75  # bursts spaced more regularly than this (burst_interval_cv; 1 at random;
 # the 8 zebrafish 0.70, their first half 0.63, their second 1.0)
@@ -346,7 +350,7 @@ def direct_estimate(rec: Recording, base: FishParams, name: str = "Fitted",
     _beat_estimate(d, kin, fs)
     _jitter_estimate(d, turn)
     _rest_estimate(d, sp, blm)
-    _wall_estimate(d, rec, base)
+    _wall_estimate(d, rec, base, float(np.percentile(sp, 90)) if sp.size else 0.0)
     _counter_estimate(d)
     _startle_estimate(d, acc, fs)
     return FishParams.from_dict(d)
@@ -503,18 +507,25 @@ def pulse_span(pulse: float, ramp: float) -> float:
     return pulse + min(pulse, ramp)
 
 
-def _wall_estimate(d: dict, rec: Recording, base: FishParams) -> None:
+def _wall_estimate(d: dict, rec: Recording, base: FishParams, fast: float) -> None:
     """Start rule of wall-following (H1, H4), into the preset dict ``d``.
 
     On where the fish spend more than WALL_FOLLOW_SHARE of the time within 1 BL of the
     border: the preferred distance is the median border distance (BL) of the samples
     within WALL_VIEW_BL of it (at least MIN_WALL_BL), the weight the base preset's, and
-    the glass brake the base's (WALL_BRAKE_S where it has none). Off (0) otherwise.
+    the glass brake the base's (WALL_BRAKE_S where it has none). Off (0) otherwise: the
+    glass brake the recording's (``_glass_brake``), and the glass seen from at least as
+    far as a ``fast`` fish (BL/s, the 90th percentile) covers in the brake time, where
+    the brake would start to slow it, so it turns off the glass before it brakes.
     """
     dist = analysis.border_distance(rec.position[..., :2], rec.arena)
     dist = dist[np.isfinite(dist)]
     if not dist.size or analysis.wall_share(rec.position, rec.arena) <= WALL_FOLLOW_SHARE:
         d["habitat"]["wall_distance"] = 0.0
+        brake = d["habitat"]["wall_brake"] = _glass_brake(rec, base.habitat.wall_brake)
+        sight = fast * brake * d["fin"]["body_length"]
+        d["senses"]["view_range"] = _clip("senses", "view_range",
+                                          max(d["senses"]["view_range"], sight))
         return
     near = dist[dist < WALL_VIEW_BL]
     h = base.habitat
@@ -522,6 +533,18 @@ def _wall_estimate(d: dict, rec: Recording, base: FishParams) -> None:
                                           max(float(np.median(near)), MIN_WALL_BL))
     d["habitat"]["wall_weight"] = h.wall_weight if h.wall_weight > 0 else 0.5
     d["habitat"]["wall_brake"] = h.wall_brake if h.wall_brake > 0 else WALL_BRAKE_S
+
+
+def _glass_brake(rec: Recording, brake: float) -> float:
+    """H4's brake time T_b of fish that do not follow the glass, read off the recording:
+    the GLASS_BRAKE_PCT percentile of its times to contact (``analysis.closing_times``),
+    the shortest the fish allow themselves, as T_b keeps every one at least T_b (a
+    brake longer than that slows them from further off than the fish slow). ``brake``
+    (the base's) where fewer than MIN_CLOSING samples close on the glass."""
+    ttc = analysis.closing_times(rec.position, rec.arena, rec.fps)
+    if ttc.size < MIN_CLOSING:
+        return brake
+    return _clip("habitat", "wall_brake", float(np.percentile(ttc, GLASS_BRAKE_PCT)))
 
 
 # ------------------------------------------------------------------ refinement

@@ -85,6 +85,24 @@ def test_start_rules_turn_the_pulse_and_wall_following_on_where_the_recording_sh
     assert (r.accelerate.pulse_time > 0) == (skew > 0)
 
 
+def test_a_fish_off_the_glass_brakes_as_late_as_the_recording_shows(large, tmp_path):
+    """H4 of fish that keep off the glass is read off the recording: the low percentile
+    of its times to contact, shorter than the base's 0.8 s for the 15 fish. Too few
+    samples closing on the glass keep the base's; a wall-follower keeps its brake."""
+    _, rec = large
+    base = load_preset("sapphire_devil")
+    p = fit.direct_estimate(rec, base)
+    ttc = analysis.closing_times(rec.position, rec.arena, rec.fps)
+    assert p.habitat.wall_distance == 0.0 and ttc.size >= fit.MIN_CLOSING
+    assert 0.0 < p.habitat.wall_brake < base.habitat.wall_brake
+    assert np.mean(ttc < p.habitat.wall_brake) == pytest.approx(fit.GLASS_BRAKE_PCT / 100,
+                                                                abs=0.002)
+    brief = rec.window(0.0, 0.2)
+    assert fit.direct_estimate(brief, base).habitat.wall_brake == base.habitat.wall_brake
+    small = tracks.load_tracks(recording(SMALL, tmp_path), body_length_m=BLM)
+    assert fit.direct_estimate(small, base).habitat.wall_brake == base.habitat.wall_brake
+
+
 def test_the_beat_starts_where_the_bursts_come_regularly(large, tmp_path):
     """The beat's start rule: the 15 fish burst on a loose beat (bursts' CV under
     BEAT_CV): nearly every decision accelerates, on an interval of the burst rate, with
