@@ -9,10 +9,15 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+CLI_TIMEOUT_S = 900  # a guard against a hang, not a timing: the 15 fish's three-candidate
+# fit takes 83 s on the development machine and over 300 s on one 2.6 times slower
+
+
 def run_cli(*args, cwd=ROOT, pythonpath=()):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([*map(str, pythonpath), str(ROOT)]))
     return subprocess.run([sys.executable, "-m", "lifefish_addon", *map(str, args)],
-                          cwd=cwd, env=env, capture_output=True, text=True, timeout=300)
+                          cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=CLI_TIMEOUT_S)
 
 
 def readme_lines(section: str = "", page: str = "README.md") -> list[str]:
