@@ -661,13 +661,13 @@ def border_distance(xy: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return np.sqrt(np.sum((pts - closest) ** 2, axis=-1)).min(axis=-1)
 
 
-def closing_times(position: np.ndarray, arena: np.ndarray, fps: float,
+def closing_times(dist: np.ndarray, fps: float,
                   min_speed: float = CLOSING_BL_S) -> np.ndarray:
-    """Seconds to contact of the tracked samples (top view, BL) closing on the border
-    faster than ``min_speed`` BL/s: the gap to the hard containment (half a body from
-    the glass) over the speed toward the glass (the border distance's central
-    difference). A glass brake of T_b (H4) keeps every one at least T_b."""
-    dist = border_distance(np.asarray(position, dtype=float)[..., :2], arena)
+    """Seconds to contact of the tracked samples closing on the border faster than
+    ``min_speed`` BL/s, from their border distances (T, n) in BL (``border_distance``):
+    the gap to the hard containment (half a body from the glass) over the speed toward
+    the glass (the distance's central difference). A glass brake of T_b (H4) keeps
+    every one at least T_b."""
     if dist.shape[0] < 3:
         return np.empty(0)
     toward = -np.gradient(dist, axis=0) * fps

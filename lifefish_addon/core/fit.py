@@ -518,11 +518,12 @@ def _wall_estimate(d: dict, rec: Recording, base: FishParams, fast: float) -> No
     far as a ``fast`` fish (BL/s, the 90th percentile) covers in the brake time, where
     the brake would start to slow it, so it turns off the glass before it brakes.
     """
-    dist = analysis.border_distance(rec.position[..., :2], rec.arena)
-    dist = dist[np.isfinite(dist)]
+    each = analysis.border_distance(rec.position[..., :2], rec.arena)  # (T, n) BL
+    dist = each[np.isfinite(each)]
     if not dist.size or analysis.wall_share(rec.position, rec.arena) <= WALL_FOLLOW_SHARE:
         d["habitat"]["wall_distance"] = 0.0
-        brake = d["habitat"]["wall_brake"] = _glass_brake(rec, base.habitat.wall_brake)
+        brake = d["habitat"]["wall_brake"] = _glass_brake(each, rec.fps,
+                                                          base.habitat.wall_brake)
         sight = fast * brake * d["fin"]["body_length"]
         d["senses"]["view_range"] = _clip("senses", "view_range",
                                           max(d["senses"]["view_range"], sight))
@@ -535,13 +536,14 @@ def _wall_estimate(d: dict, rec: Recording, base: FishParams, fast: float) -> No
     d["habitat"]["wall_brake"] = h.wall_brake if h.wall_brake > 0 else WALL_BRAKE_S
 
 
-def _glass_brake(rec: Recording, brake: float) -> float:
-    """H4's brake time T_b of fish that do not follow the glass, read off the recording:
+def _glass_brake(dist: np.ndarray, fps: float, brake: float) -> float:
+    """H4's brake time T_b of fish that do not follow the glass, read off the recording's
+    border distances (T, n):
     the GLASS_BRAKE_PCT percentile of its times to contact (``analysis.closing_times``),
     the shortest the fish allow themselves, as T_b keeps every one at least T_b (a
     brake longer than that slows them from further off than the fish slow). ``brake``
     (the base's) where fewer than MIN_CLOSING samples close on the glass."""
-    ttc = analysis.closing_times(rec.position, rec.arena, rec.fps)
+    ttc = analysis.closing_times(dist, fps)
     if ttc.size < MIN_CLOSING:
         return brake
     return _clip("habitat", "wall_brake", float(np.percentile(ttc, GLASS_BRAKE_PCT)))

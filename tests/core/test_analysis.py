@@ -458,10 +458,10 @@ def test_closing_times_are_the_gap_over_the_speed_toward_the_glass():
     x = 5.0 + u * np.arange(40) / fs  # toward x = 10: 5 BL away, 2 BL/s
     along = np.stack([np.linspace(-5.0, 5.0, 40), np.full(40, 9.0)], axis=-1)
     pos = np.stack([np.stack([x, np.zeros(40)], axis=-1), along, along[::-1]], axis=1)
-    ttc = analysis.closing_times(pos, arena, fs)
+    ttc = analysis.closing_times(analysis.border_distance(pos, arena), fs)
     np.testing.assert_allclose(np.sort(ttc), np.sort((10.0 - x - 0.5) / u), atol=1e-9)
-    assert analysis.closing_times(pos[:, 1:], arena, fs).size == 0
-    assert analysis.closing_times(pos[:2], arena, fs).size == 0
+    assert analysis.closing_times(analysis.border_distance(pos[:, 1:], arena), fs).size == 0
+    assert analysis.closing_times(analysis.border_distance(pos[:2], arena), fs).size == 0
 
 
 def test_rest_share_counts_the_samples_at_rest():

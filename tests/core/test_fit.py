@@ -92,7 +92,8 @@ def test_a_fish_off_the_glass_brakes_as_late_as_the_recording_shows(large, tmp_p
     _, rec = large
     base = load_preset("sapphire_devil")
     p = fit.direct_estimate(rec, base)
-    ttc = analysis.closing_times(rec.position, rec.arena, rec.fps)
+    ttc = analysis.closing_times(
+        analysis.border_distance(rec.position[..., :2], rec.arena), rec.fps)
     assert p.habitat.wall_distance == 0.0 and ttc.size >= fit.MIN_CLOSING
     assert 0.0 < p.habitat.wall_brake < base.habitat.wall_brake
     assert np.mean(ttc < p.habitat.wall_brake) == pytest.approx(fit.GLASS_BRAKE_PCT / 100,
